@@ -9,6 +9,11 @@ A spec is one flat table; ``kind`` says which of the other keys apply::
     seed = 7
     ramp_s = 5.0          # platform time, s
     duration_s = 600.0    # platform time, s (absent: until cancelled)
+    tilt = { frequency_hz = 0.1, pitch_amplitude_rad = 0.035 }   # optional: roll/pitch sines
+
+``tilt`` (sine, multisine and the seas) adds deck rotation to the heave: roll and pitch sines
+of one frequency, faded in and out with the heave's ``ramp_s`` (``TiltedSine``). Its
+frequency is full scale like the sea's; angles are the same at every scale.
 
 Keys of the sea (``amplitude_m``, ``frequency_hz``, ``components``, ``hs_m``, ``tp_s``,
 the RAO's frequencies and periods, a record's times and heave) describe the full-scale
@@ -33,7 +38,7 @@ import numpy as np
 
 from platform_motion.envelope import Envelope, EnvelopeViolation, check_series, sample_times
 from platform_motion.pose import DOF_NAMES
-from platform_motion.profiles import HeaveProfile, MultiSineHeave, ProfileError, SineHeave, pose_sample_of
+from platform_motion.profiles import HeaveProfile, MultiSineHeave, ProfileError, SineHeave, TiltedSine, pose_sample_of
 from platform_motion.recorded import MotionRecord, RecordedMotion, load_motion_csv
 from platform_motion.sea_state import (
     DEFAULT_BAND_RATIO,
@@ -84,12 +89,24 @@ class RaoSpec:
         return None
 
 
+@dataclass(frozen=True)
+class TiltSpec:
+    """Roll and pitch sines added to a heave profile (full-scale frequency; angles at any scale)."""
+
+    frequency_hz: float = field(metadata={"min": 1e-4, "unit": "Hz"})
+    roll_amplitude_rad: float = field(default=0.0, metadata={"min": 0.0, "unit": "rad"})
+    pitch_amplitude_rad: float = field(default=0.0, metadata={"min": 0.0, "unit": "rad"})
+    roll_phase_rad: float = field(default=0.0, metadata={"unit": "rad"})
+    pitch_phase_rad: float = field(default=0.0, metadata={"unit": "rad"})
+
+
 _COMMON = frozenset(("kind", "seed", "ramp_s", "duration_s", "scale"))
+_HEAVE = _COMMON | {"start_s", "tilt"}  # kinds that synthesise heave (recorded motion brings its own attitude)
 KIND_KEYS: dict[str, frozenset[str]] = {
-    "sine": _COMMON | {"start_s", "amplitude_m", "frequency_hz", "phase_rad"},
-    "multisine": _COMMON | {"start_s", "components"},
-    "jonswap": _COMMON | {"start_s", "hs_m", "tp_s", "gamma", "component_count", "band_ratio", "rao"},
-    "pm": _COMMON | {"start_s", "hs_m", "tp_s", "component_count", "band_ratio", "rao"},
+    "sine": _HEAVE | {"amplitude_m", "frequency_hz", "phase_rad"},
+    "multisine": _HEAVE | {"components"},
+    "jonswap": _HEAVE | {"hs_m", "tp_s", "gamma", "component_count", "band_ratio", "rao"},
+    "pm": _HEAVE | {"hs_m", "tp_s", "component_count", "band_ratio", "rao"},
     "csv": _COMMON | {"file"},
     "mcap": _COMMON | {"file", "topic", "field", "attitude"},
 }
@@ -118,6 +135,8 @@ class ProfileSpec:
     component_count: int = field(default=DEFAULT_COMPONENT_COUNT, metadata={"min": 8, "max": 100000})
     band_ratio: tuple[float, float] = DEFAULT_BAND_RATIO  # spectrum band / peak frequency
     rao: RaoSpec = RaoSpec()
+    # sine, multisine, jonswap, pm: deck rotation on top of the heave
+    tilt: TiltSpec | None = None
     # csv, mcap
     file: str = ""  # relative to the file that holds the spec
     topic: str = ""  # mcap: e.g. "hil/local/platform/state"
@@ -141,6 +160,8 @@ class ProfileSpec:
         for name, ok in need:
             if not ok:
                 raise ValueError(f"kind {self.kind!r} needs {name!r} ({_requirement(name)})")
+        if self.tilt is not None and self.start_s > 0.0:  # TiltedSine fades in from t = 0, not from start_s
+            raise ValueError("tilt needs start_s = 0: the deck's rotation fades in with the profile from its start")
 
 
 def kind_keys(kind: str) -> str:
@@ -162,6 +183,15 @@ def build_profile(
     spec: ProfileSpec, *, base_dir: str | Path = ".", mcap_loader: McapLoader | None = None
 ) -> HeaveProfile:
     """The profile a spec describes, at platform scale. Relative files are found from ``base_dir``."""
+    heave = _build_motion(spec, base_dir, mcap_loader)
+    tilt = spec.tilt
+    if tilt is None:
+        return heave
+    return TiltedSine(heave, tilt.frequency_hz * math.sqrt(spec.scale), tilt.roll_amplitude_rad,
+                      tilt.pitch_amplitude_rad, tilt.roll_phase_rad, tilt.pitch_phase_rad, ramp_s=spec.ramp_s)
+
+
+def _build_motion(spec: ProfileSpec, base_dir: str | Path, mcap_loader: McapLoader | None) -> HeaveProfile:
     n = spec.scale
     root = math.sqrt(n)
     duration_s = math.inf if spec.duration_s is None else spec.duration_s

@@ -230,6 +230,26 @@ def test_froude_scaling_of_a_sine_spec():
     assert (profile.amplitude_m, profile.frequency_hz) == pytest.approx((0.015, 1.0))
 
 
+def test_a_tilt_table_adds_roll_and_pitch_sines_froude_scaled():
+    spec = load_profile_spec({"kind": "sine", "amplitude_m": 1.0, "frequency_hz": 0.1, "scale": 4.0, "ramp_s": 2.0,
+                              "tilt": {"frequency_hz": 0.05, "pitch_amplitude_rad": 0.03, "roll_amplitude_rad": 0.01,
+                                       "roll_phase_rad": 0.5}}, "t.toml")
+    profile = build_profile(spec)
+    assert isinstance(profile, pm.TiltedSine) and profile.frequency_hz == pytest.approx(0.1)  # 0.05 * sqrt(4)
+    t = 7.0  # after the ramp: the bare sines
+    s = pose_sample_of(profile, t)
+    w = 2.0 * math.pi * 0.1
+    assert s.pose.z_m == pytest.approx(0.25 * math.sin(2.0 * math.pi * 0.2 * t))  # the heave is unchanged
+    assert s.pose.pitch_rad == pytest.approx(0.03 * math.sin(w * t))
+    assert s.pose.roll_rad == pytest.approx(0.01 * math.sin(w * t + 0.5))
+    assert s.velocity.pitch_radps == pytest.approx(0.03 * w * math.cos(w * t))
+    assert pose_sample_of(profile, 0.0).pose.pitch_rad == 0.0  # faded in from rest
+    steep = load_profile_spec({"kind": "sine", "amplitude_m": 0.05, "frequency_hz": 0.2,
+                               "tilt": {"frequency_hz": 0.2, "roll_amplitude_rad": 0.5}}, "t.toml")
+    violation = check_motion(pm.EM1500_ENVELOPE, pm.EM1500_GEOMETRY, build_profile(steep), 50.0, end_s=30.0)
+    assert violation.dof == "roll"  # the envelope check sees the added rotation
+
+
 @pytest.mark.parametrize(
     ("data", "key", "match"),
     [
@@ -243,6 +263,11 @@ def test_froude_scaling_of_a_sine_spec():
         ({"kind": "multisine", "components": [{"amplitude_m": 0.1}]}, "components[0].frequency_hz", "missing"),
         ({"kind": "jonswap", "hs_m": 2.0, "tp_s": 8.0, "rao": {"kind": "table", "damping_ratio": 0.5}}, "rao",
          "second_order"),
+        ({"kind": "sine", "frequency_hz": 0.2, "tilt": {"frequency_hz": 0.1, "pitch_amp": 0.1}}, "tilt.pitch_amp",
+         "did you mean 'pitch_amplitude_rad'"),
+        ({"kind": "sine", "frequency_hz": 0.2, "tilt": {"pitch_amplitude_rad": 0.1}}, "tilt.frequency_hz", "missing"),
+        ({"kind": "csv", "file": "a.csv", "tilt": {"frequency_hz": 0.1}}, "tilt", "does not apply to kind 'csv'"),
+        ({"kind": "sine", "frequency_hz": 0.2, "start_s": 2.0, "tilt": {"frequency_hz": 0.1}}, None, "tilt needs start_s = 0"),
     ],
 )
 def test_malformed_profile_specs_name_key_and_expectation(data, key, match):
