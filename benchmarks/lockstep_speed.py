@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import hil.run_session as rs
+from benchmarks.proc import rss_kib
 from benchmarks.zenoh_floor import cores, measure_floor
 
 FLOOR_FOR_LINK = {"router": "router", "peer": "peer", "mesh": "peer"}  # the floor of the loop's hop
@@ -77,17 +78,6 @@ class SessionProbe:
 
 
 DT_S = 0.005  # paper-c's control period (checked in main)
-
-
-def rss_kib(pid: int) -> int | None:
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
 
 
 def run_once(duration_s: float, loop_link: str, out: Path, probe: SessionProbe | None = None) -> rs.RunOutcome:

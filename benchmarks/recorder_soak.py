@@ -28,7 +28,7 @@ from pathlib import Path
 
 import zenoh
 
-from benchmarks.lockstep_speed import rss_kib
+from benchmarks.proc import cpu_s, rss_kib
 from hil.fastpb import varint
 from hil.messages.heave_hil_pb2 import HeaderOnly, PlantState
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
@@ -109,6 +109,8 @@ def soak(total: int, publishers: int, express: bool, out: Path, recorder_args: l
         with zenoh.open(make_zenoh_config(ZenohEndpoints(mode="client", connect=(endpoint,)))) as session:
             time.sleep(0.5)  # subscriber declarations propagate (a benchmark, not a test: no event to wait on)
             wall0 = time.perf_counter()
+            pids = {"recorder": [recorder.pid], "publishers": [p.pid for p in procs], "router": [router.process.pid]}
+            cpu0 = {role: sum(cpu_s(pid) or 0.0 for pid in group) for role, group in pids.items()}
             for p in procs:
                 p.stdin.write("go\n")
                 p.stdin.flush()
@@ -122,6 +124,7 @@ def soak(total: int, publishers: int, express: bool, out: Path, recorder_args: l
                 time.sleep(0.5)
             wall = time.perf_counter() - wall0
             rss_end = rss_kib(recorder.pid) or 0
+            cpu = {role: sum(cpu_s(pid) or 0.0 for pid in group) - cpu0[role] for role, group in pids.items()}
         results = [json.loads(p.stdout.readline()) for p in procs]
         for p in procs:
             p.stdin.write("close\n")
@@ -134,7 +137,7 @@ def soak(total: int, publishers: int, express: bool, out: Path, recorder_args: l
                 p.kill()
         router.stop()
     return {"results": results, "wall_s": wall, "recorded_live": done, "rss_ready_kib": rss_ready,
-            "rss_end_kib": rss_end, "rss_max_kib": max(rss + [rss_end]), "rss_samples": len(rss)}
+            "rss_end_kib": rss_end, "rss_max_kib": max(rss + [rss_end]), "rss_samples": len(rss), "cpu_s": cpu}
 
 
 def check_file(path: Path, expected: dict[str, int]) -> dict:
@@ -184,6 +187,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  in the file: {f['count']} messages, lost {lost} (by header seq per publisher), {size_mb:.1f} MB")
     print(f"  recorder RSS: ready {r['rss_ready_kib'] / 1024:.0f} MiB, end {r['rss_end_kib'] / 1024:.0f} MiB, "
           f"max {r['rss_max_kib'] / 1024:.0f} MiB ({r['rss_samples']} samples)")
+    # CPU per message says what bounds the rate: the recorder alone, or the machine's cores shared by all.
+    per_msg_us = {role: 1e6 * s / max(1, f["count"]) for role, s in r["cpu_s"].items()}
+    total_us = sum(per_msg_us.values())
+    print("  CPU per message: " + ", ".join(f"{role} {us:.1f} us" for role, us in per_msg_us.items())
+          + f"; all {total_us:.1f} us")
+    print(f"  bounds: the recorder's own CPU allows {1e6 / per_msg_us['recorder']:8.0f} messages/s on one core; "
+          f"everything on {os.cpu_count()} cores {os.cpu_count() * 1e6 / total_us:8.0f} messages/s")
     return 0
 
 
