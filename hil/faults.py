@@ -63,6 +63,7 @@ class SensorFaults:
         self.noise = {i: NoiseStream(seed, f"fault:{i}:{ev.sensor}") for i, ev in self.faults}
         self.stuck: dict[int, tuple[float, ...]] = {}
         self.counts_per_rad = encoder_counts_per_rev / (2.0 * math.pi)
+        self._active: frozenset[int] = frozenset()  # faults open at the last transitions() call
 
     def __bool__(self) -> bool:
         return bool(self.faults)
@@ -81,6 +82,15 @@ class SensorFaults:
                 values = self.stuck.setdefault(i, values)
             m = _write(m, ev.sensor, values, self.counts_per_rad)
         return m
+
+    def transitions(self, t_s: float) -> list[str]:
+        """One text per fault window that opened or closed since the last call (the "fault" events),
+        in event order; call once per sensing, with the measurement's time."""
+        active = frozenset(i for i, ev in self.faults if ev.at_s <= t_s < ev.end_s)
+        changed = [(i, ev) for i, ev in self.faults if (i in active) != (i in self._active)]
+        self._active = active
+        return [f"{describe_sensor_fault(ev)}: {'begins' if i in active else 'ends'} at t = {t_s:.4f} s"
+                for i, ev in changed]
 
 
 def describe_sensor_fault(ev: EventSpec) -> str:

@@ -17,7 +17,7 @@ import pytest
 
 import platform_motion as pm
 from hil.config import ConfigError
-from hil.faults import StreamFaults
+from hil.faults import SensorFaults, StreamFaults
 from hil.recording.reader import open_recording
 from hil.scenario import EventSpec, load_scenario
 from hil.setup import build
@@ -169,6 +169,16 @@ def test_sensor_faults_bias_noise_and_stuck_show_in_the_recorded_measurements(tm
     assert np.all(held == held[0]) and np.all(stuck["encoder_counts"][w][:, 0] == stuck["encoder_counts"][w][0, 0])
     after = stuck["header.t"] >= 1.5
     assert not np.all(stuck["joint_angle"][after][:, 0] == held[0])  # it moves again after the window
+
+def test_sensor_fault_windows_give_one_begin_and_one_end_text_each():
+    events = (EventSpec(at_s=1.0, kind="sensor_fault", sensor="gyro", mode="bias", value=0.05, duration_s=0.5),
+              EventSpec(at_s=1.2, kind="sensor_fault", sensor="joint1", mode="stuck", duration_s=0.1))
+    faults = SensorFaults(events, seed=3, encoder_counts_per_rev=4096.0)
+    seen = [(k, text) for k in range(400) for text in faults.transitions(k * DT)]
+    first = lambda t_s: next(k for k in range(400) if k * DT >= t_s)  # noqa: E731  (as the sensing sees it)
+    assert [(k, re.search(r": (begins|ends) at", text).group(1)) for k, text in seen] == [
+        (200, "begins"), (first(1.2), "begins"), (first(1.2 + 0.1), "ends"), (300, "ends")]
+    assert seen[0][1] == "sensor gyro bias 0.05 rad/s over t = [1, 1.5) s: begins at t = 1.0000 s"
 
 
 # -- stream faults: the pure core -----------------------------------------------------------------
