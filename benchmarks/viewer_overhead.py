@@ -1,6 +1,6 @@
 """Does the live viewer slow the loop? `hil run` with and without `--viewer out.rrd`, alternating.
 
-    python -m benchmarks.viewer_overhead [--duration-s 10] [--runs 2] [--mode lockstep --mode real-time]
+    python -m benchmarks.viewer_overhead [--duration-s 10] [--runs 2] [--mode lockstep --mode real-time] [--rt-priority]
 
 Prints numbers, asserts nothing. Per mode and run, viewer off then on (the same session, the
 viewer writing an .rrd; alternation spreads a shared machine's drift over both):
@@ -40,11 +40,12 @@ def loop_latency_s(path: Path, session: str = "local") -> tuple[np.ndarray, int]
     return np.asarray(lat), len(sent) - len(lat)
 
 
-def one(mode: str, duration_s: float, viewer: bool, tmp: Path, i: int) -> dict:
+def one(mode: str, duration_s: float, viewer: bool, tmp: Path, i: int, rt_priority: bool = False) -> dict:
     out = tmp / f"{mode}-{i}-{'on' if viewer else 'off'}.mcap"
     try:
         outcome = rs.run_session(SCENARIO, [f"duration_s={duration_s}"], mode=mode, out=out, verbose=False,
-                                 viewer=str(out.with_suffix(".rrd")) if viewer else None)
+                                 viewer=str(out.with_suffix(".rrd")) if viewer else None,
+                                 rt_priority=rt_priority and mode == "real-time")
     except Exception as exc:  # e.g. a recorder killed at shutdown on a loaded machine: report, go on
         return {"ticks_per_s": float("nan"), "ticks": 0, "failures": [f"{type(exc).__name__}: {exc}"]}
     row = {"ticks_per_s": outcome.ticks_per_s, "ticks": outcome.ticks_done, "failures": outcome.failures}
@@ -64,15 +65,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration-s", type=float, default=10.0)
     p.add_argument("--runs", type=int, default=2)
     p.add_argument("--mode", action="append", choices=("lockstep", "real-time"), default=None)
+    p.add_argument("--rt-priority", action="store_true",
+                   help="real-time runs with the services at SCHED_FIFO (hil run --rt-priority), as on hardware")
     args = p.parse_args(argv)
     modes = args.mode or ["lockstep", "real-time"]
-    print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
+    print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}"
+          f"{', real-time runs at SCHED_FIFO (--rt-priority)' if args.rt_priority else ''}")
     with tempfile.TemporaryDirectory() as tmp:
         for mode in modes:
             rows: dict[bool, list[dict]] = {False: [], True: []}
             for i in range(args.runs):
                 for viewer in (False, True):
-                    row = one(mode, args.duration_s, viewer, Path(tmp), i)
+                    row = one(mode, args.duration_s, viewer, Path(tmp), i, args.rt_priority)
                     rows[viewer].append(row)
                     extra = (f", loop latency p50 {row['p50_ms']:.3f} ms p99 {row['p99_ms']:.3f} ms "
                              f"max {row['max_ms']:.2f} ms, {row['missing']} periods without a command"
