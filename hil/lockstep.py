@@ -102,6 +102,17 @@ class Mailbox:
         with self._cond:
             return key in self._items
 
+    def wait_for(self, key: Hashable, timeout_s: float) -> bool:
+        """Until `key` is in (left there for a take); False on timeout or signal."""
+        deadline = self._clock() + timeout_s
+        with self._cond:
+            while key not in self._items:
+                remaining = deadline - self._clock()
+                if remaining <= 0 or self._signal is not None:
+                    return False
+                self._cond.wait(remaining)
+            return True
+
     def take(self, keys: list[Hashable], timeout_s: float | None) -> list[Any]:
         """Remove and return the items of `keys` once all are there; raise on timeout or signal."""
         start = self._clock()
@@ -163,13 +174,18 @@ class TickJoin:
         self.next_tick = 0  # the first tick not yet run
         self.end_tick = 0  # ticks from here on never run
         self.last_progress = clock()
+        # What the waiting threads wait for: a wake-up per tick of a supervisor that only wants the
+        # last one costs a thread switch each tick, so only these wake them (signals and errors always do).
+        self._past_waits: list[int] = []  # the k of each wait_past in progress: wake once next_tick > min
+        self._wanted: set[Hashable] = set()  # wait_for: wake when one of these is put
 
     def put(self, key: Hashable, item: Any) -> None:
         with self._cond:
             self._items[key] = item
             self._arrived[key] = self._clock()
             self._run_ready()
-            self._cond.notify_all()  # wakes wait_for
+            if key in self._wanted:
+                self._cond.notify_all()
 
     def open(self, end_tick: int, first_tick: int = 0) -> None:
         """Run ticks first_tick .. end_tick - 1 as they complete (inputs put before this are kept)."""
@@ -200,7 +216,8 @@ class TickJoin:
                 return
             self.next_tick += 1
             self.last_progress = self._clock()
-            self._cond.notify_all()
+            if self._past_waits and min(self._past_waits) < self.next_tick:
+                self._cond.notify_all()
 
     def interrupt(self, reason: str, item: Any = None) -> None:
         with self._cond:
@@ -221,12 +238,16 @@ class TickJoin:
         """Until one input is in (before `open`: e.g. the first platform state); False on timeout or signal."""
         start = self._clock()
         with self._cond:
-            while key not in self._items:
-                remaining = timeout_s - (self._clock() - start)
-                if remaining <= 0 or self._signal is not None:
-                    return False
-                self._cond.wait(remaining)
-            return True
+            self._wanted.add(key)
+            try:
+                while key not in self._items:
+                    remaining = timeout_s - (self._clock() - start)
+                    if remaining <= 0 or self._signal is not None:
+                        return False
+                    self._cond.wait(remaining)
+                return True
+            finally:
+                self._wanted.discard(key)
 
     def pop(self, key: Hashable) -> Any:
         with self._cond:
@@ -241,18 +262,22 @@ class TickJoin:
         """
         start = self._clock()
         with self._cond:
-            while True:
-                if self._error is not None:
-                    raise self._error
-                if self.next_tick > k:
-                    return
-                if self._signal is not None:
-                    raise Interrupted(*self._signal)
-                remaining = timeout_s - (self._clock() - start)
-                if remaining <= 0:
-                    missing = [key for key in self._inputs_of(self.next_tick) if key not in self._items]
-                    raise LockstepTimeout(missing, self._clock() - self.last_progress)
-                self._cond.wait(remaining)
+            self._past_waits.append(k)
+            try:
+                while True:
+                    if self._error is not None:
+                        raise self._error
+                    if self.next_tick > k:
+                        return
+                    if self._signal is not None:
+                        raise Interrupted(*self._signal)
+                    remaining = timeout_s - (self._clock() - start)
+                    if remaining <= 0:
+                        missing = [key for key in self._inputs_of(self.next_tick) if key not in self._items]
+                        raise LockstepTimeout(missing, self._clock() - self.last_progress)
+                    self._cond.wait(remaining)
+            finally:
+                self._past_waits.remove(k)
 
 
 def tick_time_s(k: int, dt_s: float) -> float:

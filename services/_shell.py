@@ -242,6 +242,8 @@ class Service:
                 self.health.overruns += 1
 
     def count(self, what: str, n: int = 1) -> None:
+        if not n:  # the common case on every input (no seq gap): no lock taken
+            return
         with self._health_lock:
             setattr(self.health, what, getattr(self.health, what) + n)
 

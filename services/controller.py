@@ -169,8 +169,9 @@ def run(svc: Service) -> None:
             if join is not None:
                 join.interrupt(tick.phase, tick)
 
-    node.subscribe(node.key("measurement", "plant"), on_measurement)
-    node.subscribe(node.key("state", "platform"), on_platform)
+    # direct: the answer runs in the Zenoh thread that receives the measurement (no thread hand-off)
+    node.subscribe(node.key("measurement", "plant"), on_measurement, direct=True)
+    node.subscribe(node.key("state", "platform"), on_platform, direct=True)
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     node.queryable(node.key("setpoint"), ctl.on_setpoint)
     ctl.warm_up()  # both modes: the first steps' one-off costs stay out of the session

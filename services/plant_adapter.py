@@ -218,8 +218,9 @@ def run(svc: Service) -> None:
         if ticks is not None:
             ticks.join.interrupt("liveliness_lost")
 
-    node.subscribe(node.key("command", CONTROLLER), on_command)
-    node.subscribe(node.key("state", "platform"), on_platform)
+    # direct: lockstep's tick runs in the Zenoh thread that receives its last input (no thread hand-off)
+    node.subscribe(node.key("command", CONTROLLER), on_command, direct=True)
+    node.subscribe(node.key("state", "platform"), on_platform, direct=True)
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     if svc.time_mode == "real-time":
         node.subscribe(node.key("start", "runner"), lambda r: box.put("session_start", SessionStart.FromString(r.payload)))
@@ -371,6 +372,25 @@ def wait_session_start(svc: Service, box: Mailbox, plant: Plant) -> tuple[int, i
     return None
 
 
+class PeriodRest(NamedTuple):
+    """Real-time period k after its measurement went out: what `RealTimePlant.finish` publishes."""
+
+    k: int
+    t: float
+    platform: PlatformState
+    tilt: plant_model.DeckTilt
+    out: safety.SafetyOutput
+    events: list
+    cmds: list
+    wake_late_s: float
+
+
+# Real time: plant/state k and the rest wait for the answer to measurement k (at most this long), so that
+# the router, the recorder and this process's sends do not compete with the measurement -> command exchange.
+ANSWER_WAIT_S = 0.001
+ANSWER_WAIT_PERIODS = 0.25  # ... and never more than this share of a period
+
+
 class RealTimePlant:
     """The simulated rig on the wall clock: one boundary per control period, t_k = t0 + k dt.
 
@@ -378,8 +398,9 @@ class RealTimePlant:
     as they really were: the previous command until the newest command arrived (its receive time,
     rounded up to a plant step), that command after. The arm state machine runs at t_k on the
     plant's clock (a command is stale when its header t is more than N periods before t_k), then
-    plant/state k and plant/measurement k (at t_k, with the command in effect at t_k) go out, and
-    plant/timing k says whether measurement k-1 was answered before t_k (else a deadline miss).
+    plant/measurement k (at t_k, with the command in effect at t_k) goes out; plant/state k, the scene,
+    the events and plant/timing k (was measurement k-1 answered before t_k? else a deadline miss)
+    follow once measurement k is answered, or ANSWER_WAIT_S after it: off the exchange's way.
     """
 
     def __init__(self, svc: Service, plant: Plant, t0_ns: int):
@@ -425,7 +446,9 @@ class RealTimePlant:
             return []
         return [(mseq, cmd, recv_ns) for mseq, (cmd, recv_ns) in items]
 
-    def boundary(self, k: int, plat: PlatformState, plat_prev: PlatformState | None, cmds, wake_late_s: float) -> None:
+    def boundary(self, k: int, plat: PlatformState, plat_prev: PlatformState | None, cmds,
+                 wake_late_s: float) -> "PeriodRest":
+        """Period k up to plant/measurement k; the rest goes out with `finish` (once the answer is in)."""
         plant, svc, cfg = self.plant, self.svc, self.plant.config
         t = tick_time_s(k, self.dt_s)
         svc.now_s = t
@@ -472,6 +495,12 @@ class RealTimePlant:
         plant.meas_pub.put(codec.plant_measurement(codec.header(t, k, svc.boot, publish_ns), meas, str(plant.safety.arm)))
         self.meas_publish_ns[k] = publish_ns  # the controller's answer is timed from here
         plant.last_meas = meas
+        return PeriodRest(k, t, plat, tilt, out, events, cmds, wake_late_s)
+
+    def finish(self, rest: "PeriodRest") -> None:
+        """What period k publishes besides its measurement: plant/state k, the scene, events, plant/timing k."""
+        plant, svc = self.plant, self.svc
+        k, t, plat, tilt, out, events, cmds, wake_late_s = rest
         truth = plant_model.truth(svc.setup.plant_packed, plant.state, plat.heave, tilt.angle_rad)
         plant.state_pub.put(codec.plant_state(svc.header(t, k), truth, plant.u_applied,
                                               (plat.heave, plat.heave_rate, plat.heave_accel),
@@ -526,9 +555,13 @@ def real_time(svc: Service, box: Mailbox, plant: Plant) -> None:
                 break
             svc.stop.wait(0.001)  # the platform's first state is due a period before t0
             continue
-        rt.boundary(k, plat, plat_prev, cmds, wake_late_s)
-        plat_prev = plat
+        rest = rt.boundary(k, plat, plat_prev, cmds, wake_late_s)
         exec_s = time.perf_counter() - start
+        box.wait_for(("command", k), min(ANSWER_WAIT_S, ANSWER_WAIT_PERIODS * dt))  # the answer first (see ANSWER_WAIT_S)
+        finish_start = time.perf_counter()
+        rt.finish(rest)
+        plat_prev = plat
+        exec_s += time.perf_counter() - finish_start  # loop time without the wait
         svc.record_loop(start, exec_s, dt)
         k += 1
     else:

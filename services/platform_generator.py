@@ -76,7 +76,7 @@ def run(svc: Service, hardware_flags=None) -> None:
                 join.interrupt(tick.phase, tick)
 
     if svc.time_mode == "lockstep":  # real-time runs on the clock: no measurement fan-out to us
-        node.subscribe(node.key("measurement", "plant"), on_measurement)
+        node.subscribe(node.key("measurement", "plant"), on_measurement, direct=True)  # state k+2 from Zenoh's thread
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     node.queryable(node.key("inject"), plat.injections.on_query)
     if svc.time_mode == "real-time":

@@ -328,7 +328,9 @@ def run(svc: Service) -> None:
         os.nice(LOCKSTEP_NICENESS)
     rec = Recorder(svc, out)
     node = svc.node
-    node.subscribe(keys.session_prefix(svc.session) + "/**", rec.on_sample, recover=True, on_miss=rec.on_miss)
+    # direct: written from Zenoh's receiving thread (on_sample holds the recorder's lock): no hand-off per message
+    node.subscribe(keys.session_prefix(svc.session) + "/**", rec.on_sample, recover=True, on_miss=rec.on_miss,
+                   direct=True)
     node.queryable(node.key("progress"), rec.on_progress)
     live: set[str] = set()
     wake = threading.Event()

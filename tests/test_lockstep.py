@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 
@@ -104,3 +105,26 @@ def test_wait_for_and_pop_take_one_input_before_the_run():
     join.put(("b", 0), "platform 0")
     assert join.wait_for(("b", 0), 0.0)
     assert join.pop(("b", 0)) == "platform 0"
+
+
+def test_the_supervisor_wakes_for_its_tick_not_for_every_tick():
+    """A wake-up of the supervising thread per tick is a thread switch per tick: only its own tick wakes it."""
+    ran: list = []
+    join = join_of(ran)
+    wakes = []
+    wait = join._cond.wait
+    join._cond.wait = lambda timeout=None: (wakes.append(1), wait(timeout))[1]
+    join.open(200)
+
+    def feed() -> None:
+        for k in range(200):
+            join.put(("a", k), k)
+            join.put(("b", k + 1), k)
+            time.sleep(0.0005)  # ticks spread out, as they come: each could wake the supervisor
+
+    feeder = threading.Thread(target=feed)
+    feeder.start()
+    join.wait_past(199, 10.0)
+    feeder.join()
+    assert len(ran) == 200
+    assert len(wakes) < 20, f"{len(wakes)} wake-ups for 200 ticks"

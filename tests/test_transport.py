@@ -255,6 +255,56 @@ def test_clients_exchange_through_a_router_process():
         assert router.stop() == 0  # SIGTERM ends the router cleanly
 
 
+ECHO_DIRECT = """
+    import os, sys, threading
+    from hil.transport.config import ZenohEndpoints
+    from hil.transport.node import Node
+    seen = threading.local()
+    node = Node("t", "echo", ZenohEndpoints(mode="client", connect=(sys.argv[1],))).open()
+    pong = node.publisher(node.key("pong"), control=True)
+
+    def answer(r):
+        seen.calls = getattr(seen, "calls", 0) + 1  # survives between callbacks only if the thread state is kept
+        kind = type(threading.current_thread()).__name__
+        pong.put(f"{kind} {seen.calls}".encode())
+
+    node.subscribe(node.key("ping", service="tester"), answer, direct=True)
+    print("ready", flush=True)
+    sys.stdin.readline()
+    os._exit(0)  # as the services end: a kept thread state must not meet the interpreter's finalization
+"""
+
+
+def test_a_direct_subscriber_answers_from_zenohs_own_thread_and_keeps_its_state():
+    with RouterProcess(["tcp/127.0.0.1:0"]) as router:
+        (endpoint,) = router.endpoints
+        child = subprocess.Popen([sys.executable, "-c", textwrap.dedent(ECHO_DIRECT.replace("sys.argv[1]", repr(endpoint)))],
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        lines: queue.Queue = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(l.strip()) for l in child.stdout], daemon=True).start()
+        try:
+            wait_line(lines, "ready")
+            got: queue.Queue = queue.Queue()
+            with Node(SESSION, "tester", ZenohEndpoints(mode="client", connect=(endpoint,))) as tester:
+                tester.subscribe(tester.key("pong", service="echo"), lambda r: got.put(r.payload.decode()))
+                ping = tester.publisher(tester.key("ping"), control=True)
+                arrived = threading.Event()
+                first = tester.subscribe(tester.key("pong", service="echo"), lambda r: arrived.set())
+                assert put_until(ping, b"?", arrived)
+                first.undeclare()
+                answers = []
+                for _ in range(20):
+                    ping.put(b"?")
+                    answers.append(got.get(timeout=WAIT_S))
+            kinds = {a.split()[0] for a in answers}
+            assert kinds == {"_DummyThread"}, answers  # not zenoh-python's own Python thread (a hand-off)
+            assert max(int(a.split()[1]) for a in answers) > 1, answers
+        finally:
+            child.stdin.close()
+            child.wait(10)
+        assert router.stop() == 0
+
+
 def test_ready_line_round_trip():
     line = format_ready_line("abc", ["tcp/127.0.0.1:7447", "tcp/[::1]:7447"])
     assert parse_ready_line(line) == ["tcp/127.0.0.1:7447", "tcp/[::1]:7447"]

@@ -12,12 +12,14 @@ Publishers of recorded keys are Zenoh advanced publishers with a cache (`hil.tra
 so a recorder that lost samples in a link cut gets them back from the sender.
 
 Everything else is the caller's: publishers get the QoS of the node's time mode
-(`hil.transport.qos`), subscribers get a `Received` value. Callbacks run on Zenoh's threads;
+(`hil.transport.qos`), subscribers get a `Received` value. Callbacks run on Zenoh's threads
+(a Python thread per callback fed by Zenoh, or Zenoh's own receiving thread with `direct=True`);
 an exception escaping one is logged and counted in `Node.callback_errors`, never raised
 into Zenoh (a subscriber on the control path should catch and act on its own errors).
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 import socket
 import threading
@@ -45,15 +47,26 @@ class ClockSyncError(TimeoutError):
     """A service did not answer its clock queryable."""
 
 
-@dataclass(frozen=True, slots=True)
 class Received:
     """One sample as a subscriber callback sees it."""
 
-    key: str
-    payload: bytes
-    receive_time_ns: int  # this node's clock_ns() when the callback started (Unix ns)
-    # Zenoh's HLC stamp (Unix ns): the sender's clock peer to peer, the router's through one.
-    zenoh_time_ns: int | None
+    __slots__ = ("key", "payload", "receive_time_ns", "_sample")
+
+    def __init__(self, key: str, payload: bytes, receive_time_ns: int, sample: zenoh.Sample | None = None):
+        self.key = key
+        self.payload = payload
+        self.receive_time_ns = receive_time_ns  # this node's clock_ns() when the callback started (Unix ns)
+        self._sample = sample
+
+    @property
+    def zenoh_time_ns(self) -> int | None:
+        """Zenoh's HLC stamp (Unix ns): the sender's clock peer to peer, the router's through one.
+
+        Read on demand: the control path never needs it, and converting it costs a few us a sample."""
+        return None if self._sample is None else zenoh_time_ns(self._sample)
+
+    def __repr__(self) -> str:
+        return f"Received(key={self.key!r}, {len(self.payload)} B, receive_time_ns={self.receive_time_ns})"
 
 
 @dataclass(frozen=True)
@@ -69,6 +82,21 @@ class ClockOffset:
 def zenoh_time_ns(sample: zenoh.Sample) -> int | None:
     stamp = sample.timestamp
     return None if stamp is None else stamp.get_time_as_ntp64().as_nanos()
+
+
+_zenoh_thread = threading.local()  # per Python thread state: set once the state is kept (below)
+
+
+def keep_thread_state() -> None:
+    """Keep the Python thread state of the Zenoh thread running a direct callback for its next ones.
+
+    pyo3 enters Python from a Zenoh thread with PyGILState_Ensure and leaves with Release, which
+    deletes the thread state it made (and its frame stack, an mmap) on every callback: ~20 us a
+    sample here. One more Ensure, never released, keeps it. Only for processes that end with
+    os._exit (the services): a thread state kept past interpreter finalization is not safe.
+    """
+    ctypes.pythonapi.PyGILState_Ensure()
+    _zenoh_thread.pinned = True
 
 
 class TappedPublisher:
@@ -210,25 +238,42 @@ class Node:
         return TappedPublisher(publisher, tap, viz_every)
 
     def subscribe(self, key_expr: str, callback: Callable[[Received], None], *,
-                  recover: bool = False, on_miss: Callable[[int], None] | None = None):
+                  recover: bool = False, on_miss: Callable[[int], None] | None = None, direct: bool = False):
         """Call `callback(Received)` for each sample on `key_expr` (wildcards allowed).
 
         recover: an advanced subscriber that gets samples lost in a link cut back from the
         publishers' caches (`hil.transport.recovery`), late and in order per publisher; for
         recorders, never for the control path. on_miss(n): n samples are lost for good.
+        direct: run `callback` in the Zenoh thread that receives the sample (its Python thread state
+        kept, see `keep_thread_state`). Without it zenoh-python hands every sample to a Python thread
+        of its own: a wake-up and a GIL hand-off per sample. The callback then holds up that link's
+        reception while it runs, so it must be short and never wait on another sample (a put or a
+        short lock is fine; a `get` or a blocking wait is not), and it may run in more than one
+        Zenoh thread (several links, recovered samples): shared state needs its lock. Only in
+        processes that end with os._exit (the services).
         """
         clock_ns = self.clock_ns
 
         def on_sample(sample: zenoh.Sample) -> None:
             received_ns = clock_ns()
-            callback(Received(str(sample.key_expr), sample.payload.to_bytes(), received_ns, zenoh_time_ns(sample)))
+            callback(Received(str(sample.key_expr), sample.payload.to_bytes(), received_ns, sample))
 
+        handler = self._guard(on_sample)
+        if direct:
+            guarded = handler
+
+            def on_sample_direct(sample: zenoh.Sample) -> None:
+                if not getattr(_zenoh_thread, "pinned", False):
+                    keep_thread_state()
+                guarded(sample)
+
+            handler = zenoh.handlers.Callback(on_sample_direct, indirect=False)
         if recover:
-            subscriber = recovery.declare_subscriber(self.session, key_expr, self._guard(on_sample))
+            subscriber = recovery.declare_subscriber(self.session, key_expr, handler)
             if on_miss is not None:
                 self._declared.append(subscriber.sample_miss_listener(self._guard(lambda miss: on_miss(miss.nb))))
         else:
-            subscriber = self.session.declare_subscriber(key_expr, self._guard(on_sample))
+            subscriber = self.session.declare_subscriber(key_expr, handler)
         self._declared.append(subscriber)
         return subscriber
 
