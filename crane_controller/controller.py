@@ -2,7 +2,8 @@
 
     step(design, state, inputs) -> (state, ControllerOutput)
 
-Pure: no I/O, no clock; time arrives in the inputs. The hot path is plain floats.
+Pure: no I/O, no clock; time arrives in the inputs. The hot path is plain floats, and step_on (all of
+step but the move's reference) compiles under numba as it is (hil.compiled_controller).
 """
 from __future__ import annotations
 
@@ -136,7 +137,22 @@ def set_move(state: ControllerState, move: MinimumJerkMove | SwingFreeMove) -> C
     return state._replace(move=move)
 
 
+class NonFiniteCommandError(FloatingPointError):
+    """The controller produced a non-finite valve command; args = (u0, u1, u2, t_s)."""
+
+    def __str__(self) -> str:
+        u0, u1, u2, t_s = self.args
+        return f"controller produced a non-finite valve command {(u0, u1, u2)} at t={t_s:.4f} s"
+
+
 def step(design: ControllerDesign, state: ControllerState, inp: ControllerInputs) -> tuple[ControllerState, ControllerOutput]:
+    move = state.move
+    return step_on(design, state, inp, move.at(inp.t_s), move.lean(inp.t_s))
+
+
+def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInputs, ref: ToolReference,
+            lean: tuple[float, float]) -> tuple[ControllerState, ControllerOutput]:
+    """step with the move's reference and planned lean at inp.t_s given (numba-compilable: no method calls)."""
     p = design.params
     model = p.model
     geom = model.geometry
@@ -153,12 +169,11 @@ def step(design: ControllerDesign, state: ControllerState, inp: ControllerInputs
 
     # Swing damping: i_ss integrated into the x1 reference (32).
     # It damps the swing about the lean the reference plans for, not the lean itself.
-    lean, lean_rate = state.move.lean(inp.t_s)
-    sw = swing.swing_step(p.swing_damping, design.swing_gain, state.swing, pend.q4_rad - lean,
+    lean_angle, lean_rate = lean
+    sw = swing.swing_step(p.swing_damping, design.swing_gain, state.swing, pend.q4_rad - lean_angle,
                           pend.rate_radps - lean_rate, dt)
 
     # Reference: global path to the local frame (pure heave: subtract the platform's heave).
-    ref: ToolReference = state.move.at(inp.t_s)
     x_ref = (ref.position_m[0] + sw.offset_m, ref.position_m[1] - inp.heave_m)
     # The lead covers the spools' lag on what is planned (fast ramps of a move, the damping's
     # acceleration); heave is tracked without it, which measured better (docs/results.md).
@@ -171,7 +186,8 @@ def step(design: ControllerDesign, state: ControllerState, inp: ControllerInputs
     xd_cmd1 = xd_ref[0] + p.kp_per_s * (x_ref[0] - x[0])
     xd_cmd2 = xd_ref[1] + p.kp_per_s * (x_ref[1] - x[1])
     if p.kd and state.started:
-        xd_meas = kinematics.tool_velocity(jac, *((q[i] - state.last_q[i]) / dt for i in range(3)))
+        lq = state.last_q
+        xd_meas = kinematics.tool_velocity(jac, (q[0] - lq[0]) / dt, (q[1] - lq[1]) / dt, (q[2] - lq[2]) / dt)
         xd_cmd1 += p.kd * (xd_ref[0] - xd_meas[0])
         xd_cmd2 += p.kd * (xd_ref[1] - xd_meas[1])
 
@@ -192,7 +208,7 @@ def step(design: ControllerDesign, state: ControllerState, inp: ControllerInputs
     if scale < 1.0:
         u0, u1, u2 = u0 * scale, u1 * scale, u2 * scale
     if not math.isfinite(u0 + u1 + u2):
-        raise FloatingPointError(f"controller produced a non-finite valve command {(u0, u1, u2)} at t={inp.t_s:.4f} s")
+        raise NonFiniteCommandError(u0, u1, u2, inp.t_s)
 
     qr = pid_state.q_ref
     q_ref = (qr[0] + scale * qd_ref[0] * dt, qr[1] + scale * qd_ref[1] * dt, qr[2] + scale * qd_ref[2] * dt)

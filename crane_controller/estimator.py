@@ -68,7 +68,8 @@ def estimate_step(
     k = _pivot_factor(payload, imu_distance_m)
     if not est.started:
         q4 = atan2(f_tangential_mps2 / k, f_radial_mps2)
-        return PendulumEstimate(q4, gyro_radps, 0.0, True)  # rate: bias not yet known
+        # Every field given (numba types a NamedTuple by the fields passed); rate: bias not yet known.
+        return PendulumEstimate(q4, gyro_radps, 0.0, True, 0.0, 0.0, 0.0)
     rate = gyro_radps - est.gyro_bias_radps
     # Trapezoid: the newest sample alone would leave the angle half a sample behind the swing.
     q4 = est.q4_rad + 0.5 * (rate + est.rate_radps) * dt_s

@@ -8,6 +8,13 @@ from __future__ import annotations
 from .model import CraneGeometry
 
 
+class SingularPoseError(ValueError):
+    """weighted_solve at a singular pose; args = (det J W^-1 J^T,) so compiled callers can raise it too."""
+
+    def __str__(self) -> str:
+        return f"Jacobian is singular (det J W^-1 J^T = {self.args[0]:.3e}): the crane is at a singular pose"
+
+
 def inverse_weights(velocity_lower: tuple[float, ...], velocity_upper: tuple[float, ...]) -> tuple[float, ...]:
     """Diagonal of W^-1 where W_i = 1 / (v_i^U - v_i^L)^2, eq. (10)."""
     out = []
@@ -37,7 +44,7 @@ def weighted_solve(
     m22 = w1 * j21 * j21 + w2 * j22 * j22 + w3 * j23 * j23
     det = m11 * m22 - m12 * m12
     if det <= 1e-12 * (m11 * m22 + 1e-300):
-        raise ValueError(f"Jacobian is singular (det J W^-1 J^T = {det:.3e}): the crane is at a singular pose")
+        raise SingularPoseError(det)
     r1 = xd1 - (j11 * qd0[0] + j12 * qd0[1] + j13 * qd0[2])
     r2 = xd2 - (j21 * qd0[0] + j22 * qd0[1] + j23 * qd0[2])
     y1 = (m22 * r1 - m12 * r2) / det
@@ -58,13 +65,15 @@ def joint_limit_cost(geometry: CraneGeometry, q: tuple[float, float, float]) -> 
     return total / 3.0
 
 
+def _limit_gradient(qi: float, lo: float, hi: float) -> float:
+    mid = 0.5 * (hi + lo)
+    return 2.0 / 3.0 * (qi - mid) / (mid - hi) ** 2
+
+
 def joint_limit_gradient(geometry: CraneGeometry, q: tuple[float, float, float]) -> tuple[float, float, float]:
     """dh/dq of eq. (14)."""
-    out = []
-    for qi, lo, hi in zip(q, geometry.q_min, geometry.q_max):
-        mid = 0.5 * (hi + lo)
-        out.append(2.0 / 3.0 * (qi - mid) / (mid - hi) ** 2)
-    return tuple(out)
+    lo, hi = geometry.q_min, geometry.q_max
+    return (_limit_gradient(q[0], lo[0], hi[0]), _limit_gradient(q[1], lo[1], hi[1]), _limit_gradient(q[2], lo[2], hi[2]))
 
 
 def null_space_velocity(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -91,6 +92,18 @@ class SensorFaults:
         self._active = active
         return [f"{describe_sensor_fault(ev)}: {'begins' if i in active else 'ends'} at t = {t_s:.4f} s"
                 for i, ev in changed]
+
+
+class FaultEvent(NamedTuple):
+    """A fault window opening or closing, as an event (the shape of the adapter's safety events)."""
+
+    kind: str  # always "fault" (hil.messages.EventKind.FAULT), as the stream faults' events
+    detail: str
+
+
+def sensor_fault_events(faults: SensorFaults | None, t_s: float) -> list[FaultEvent]:
+    """The "fault" events of a sensing at t_s (none without planned sensor faults)."""
+    return [FaultEvent("fault", text) for text in faults.transitions(t_s)] if faults else []
 
 
 def describe_sensor_fault(ev: EventSpec) -> str:

@@ -22,44 +22,35 @@ class SessionSeries:
     valve_scale: np.ndarray
 
 
+# A collected row: t | q 4 | tool_global 2 | tool_local 2 | heave | x_ref 2 | lqr 3 | q4 estimate | u 3 | valve scale
+ROW_WIDTH = 20
+
+
 class SeriesCollector:
-    """A Sink that keeps the columns metrics need (the 'metrics only' mode for sweeps)."""
+    """A Sink that keeps the columns metrics need (the 'metrics only' mode for sweeps), up to n periods."""
 
     def __init__(self, n: int):
-        self.n = 0
         self._cap = n
-        self.t = np.zeros(n)
-        self.q = np.zeros((n, 4))
-        self.tool_global = np.zeros((n, 2))
-        self.tool_local = np.zeros((n, 2))
-        self.heave = np.zeros(n)
-        self.x_ref = np.zeros((n, 2))
-        self.lqr = np.zeros((n, 3))
-        self.q4e = np.zeros(n)
-        self.u = np.zeros((n, 3))
-        self.scale = np.zeros(n)
+        self._rows: list[tuple] = []  # one flat tuple per period: appending is cheaper than numpy row writes
+
+    @property
+    def n(self) -> int:
+        return len(self._rows)
 
     def period(self, p) -> None:
-        i = self.n
-        if i >= self._cap:
+        if len(self._rows) >= self._cap:
             return
         tr = p.truth
         c = p.command
-        self.t[i] = p.t_s
-        self.q[i] = tr.q
-        self.tool_global[i] = tr.tool_global
-        self.tool_local[i] = tr.tool_local
-        self.heave[i] = p.platform.heave_m
-        self.x_ref[i] = c.x_ref
-        self.lqr[i] = (c.lqr_accel, c.lqr_velocity, c.lqr_offset)
-        self.q4e[i] = c.q4_estimate
-        self.u[i] = c.u
-        self.scale[i] = c.valve_scale
-        self.n = i + 1
+        self._rows.append((p.t_s, *tr.q, *tr.tool_global, *tr.tool_local, p.platform.heave_m, *c.x_ref, c.lqr_accel,
+                           c.lqr_velocity, c.lqr_offset, c.q4_estimate, *c.u, c.valve_scale))
 
     def series(self) -> SessionSeries:
-        n = self.n
-        return SessionSeries(
-            self.t[:n], self.q[:n], self.tool_global[:n], self.tool_local[:n], self.heave[:n], self.x_ref[:n],
-            self.lqr[:n, 0], self.lqr[:n, 1], self.lqr[:n, 2], self.q4e[:n], self.u[:n], self.scale[:n],
-        )
+        return series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH))
+
+
+def series_of_rows(a: np.ndarray) -> SessionSeries:
+    """SessionSeries of an (n, ROW_WIDTH) array of SeriesCollector rows."""
+    return SessionSeries(a[:, 0].copy(), a[:, 1:5].copy(), a[:, 5:7].copy(), a[:, 7:9].copy(), a[:, 9].copy(),
+                         a[:, 10:12].copy(), a[:, 12].copy(), a[:, 13].copy(), a[:, 14].copy(), a[:, 15].copy(),
+                         a[:, 16:19].copy(), a[:, 19].copy())

@@ -95,6 +95,7 @@ class McapSink:
         for name, cls in STREAM_TYPES.items():
             self.recorder.add_channel(self.topics[name], cls)
         self.recorder.add_metadata(METADATA_NAME, session_metadata(config, mode))
+        self._next_event_seq = 0  # events/ seq: after the ones written with an explicit seq
 
     def stamp(self, t_s: float) -> int:
         return self.epoch_ns + int(round(t_s * 1e9))
@@ -115,8 +116,11 @@ class McapSink:
         if p.k % VIZ_DECIMATION == 0:
             w(tp["viz/platform"], codec.platform_transform(t_ns, plat.pose), t_ns, t_ns)
             w(tp["viz/crane"], codec.crane_scene(t_ns, p.truth.q, *self.geometry), t_ns, t_ns)
+        for ev in p.events:  # the adapter's events of the period, as the service sends them
+            self.event(p.t_s, self._next_event_seq, "plant", ev.kind, ev.detail)
 
     def event(self, t_s: float, seq: int, source: str, kind: str, detail: str) -> None:
+        self._next_event_seq = max(self._next_event_seq, seq + 1)
         t_ns = self.stamp(t_s)
         self.recorder.write(self.topics["events"], codec.event(codec.header(t_s, seq, self.boot, t_ns), source, kind, detail),
                             t_ns, t_ns, seq)

@@ -3,6 +3,9 @@
 Per control period k (t = k dt): the platform's state at t, the sensors at t, the controller's
 command from them, then the plant integrated over [t, t + dt] with that command (after the
 modelled transport delay, the previous command stays on the valves).
+
+hil.sim_compiled plays the same periods as one compiled loop (bit for bit, from the same functions) and
+`hil sim` uses it wherever it can; this loop is the reference and plays the rest (sensor faults, delays).
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ from hil.plant import model as plant_model
 from hil.plant.model import LEVEL, DeckTilt, PlantInputs, PlantTruth
 from hil.config import ConfigError
 from hil.events import apply_setpoint, process_only_events, setpoint_ticks
-from hil.faults import SensorFaults
+from hil.faults import SensorFaults, sensor_fault_events
 from hil.plant.sensors import Measurement, SensorNoise, sense
 from hil.setup import SessionSetup
 
@@ -36,6 +39,7 @@ class Period(NamedTuple):
     u_applied: tuple[float, float, float]
     arm_state: str
     load_holding_open: bool
+    events: tuple = ()  # FaultEvents of this period's sensing (a planned sensor fault began or ended)
 
 
 class Sink(Protocol):
@@ -50,6 +54,9 @@ class Timings:
     recording_s: float = 0.0
     wall_s: float = 0.0
     simulated_s: float = 0.0
+    # The compiled loop (hil.sim_compiled) times its two phases instead of the four above:
+    precompute_s: float = 0.0  # platform states, references, noise: what does not depend on the plant
+    compiled_loop_s: float = 0.0  # sensors + controller + truth + plant, per period, in one compiled call
 
     def real_time_factor(self) -> float:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float("inf")
@@ -98,12 +105,10 @@ def controller_inputs(setup: SessionSetup, k: int, t_s: float, meas: Measurement
     """What the controller gets from a measurement and the platform's state at t."""
     heave_meas = (meas.mru_heave_m if setup.scenario.plant.mru_grade_heave
                   else pm.heave_from_leg_lengths(setup.platform_geometry, meas.leg_lengths_m))
-    return cc.ControllerInputs(
-        t_s=t_s, measurement_seq=k, joint_angles_rad=meas.joint_angles_rad, telescope_m=meas.telescope_m,
-        gyro_radps=meas.gyro_radps, specific_force_mps2=meas.specific_force_mps2,
-        piston_pressure_Pa=meas.piston_pressure_Pa, heave_m=heave_meas,
-        heave_rate_mps=heave_rate_mps, heave_accel_mps2=heave_accel_mps2,
-    )
+    # Positional, in ControllerInputs' field order (keywords cost ~1 us on this path).
+    return cc.ControllerInputs(t_s, k, meas.joint_angles_rad, meas.telescope_m, meas.gyro_radps,
+                               meas.specific_force_mps2, meas.piston_pressure_Pa, heave_meas, heave_rate_mps,
+                               heave_accel_mps2)
 
 
 def advance_plant(setup: SessionSetup, state: plant_model.PlantState, previous_u: tuple[float, float, float],
@@ -167,7 +172,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
         previous_u = u_applied
         u_applied = out.u
         if sink is not None:
-            sink.period(Period(k, t, plat, meas, out, truth, u_applied, "ARMED", True))
+            sink.period(Period(k, t, plat, meas, out, truth, u_applied, "ARMED", True,
+                               tuple(sensor_fault_events(noise.faults, t))))
         t3 = perf()
         state = advance_plant(setup, state, previous_u, u_applied, True, plat.heave_accel_mps2,
                               plat_next.heave_accel_mps2, delay_steps, tilt, tilt_next)

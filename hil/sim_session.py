@@ -7,6 +7,7 @@ from pathlib import Path
 
 import crane_controller as cc
 from hil import metrics as metrics_mod
+from hil import sim_compiled
 from hil.config import to_plain
 from hil.scenario import LoadedScenario
 from hil.series import SeriesCollector
@@ -44,10 +45,16 @@ class SimOutcome:
     path: Path | None
 
 
-def simulate(loaded: LoadedScenario, out: Path | None, progress=None) -> SimOutcome:
+def simulate(loaded: LoadedScenario, out: Path | None, progress=None, compiled: bool = True) -> SimOutcome:
+    """The session, recorded to `out` (None: metrics only), played by the compiled loop where it can
+    (hil.sim_compiled: the same numbers), else by the Python loop (hil.sim.run; also with compiled=False)."""
     setup = build(loaded)
     period = period_of(setup)
     if out is None:
+        played = sim_compiled.run(setup, None, progress) if compiled else None  # None: only the Python loop plays it
+        if played is not None:
+            result, series = played
+            return SimOutcome(result, metrics_mod.compute(series, setup.scenario, period), None)
         collector = SeriesCollector(int(round(setup.scenario.duration_s / setup.control_dt_s)) + 1)
         result = run(setup, collector, progress)
         return SimOutcome(result, metrics_mod.compute(collector.series(), setup.scenario, period), None)
@@ -60,7 +67,8 @@ def simulate(loaded: LoadedScenario, out: Path | None, progress=None) -> SimOutc
         for i, sw in enumerate(setup.schedule.switches if setup.schedule else ()):  # as the platform generator logs them
             kind = "profile_cancelled" if sw.profile is None else "profile_started"
             sink.event(sw.at_s, i + 1, "platform", kind, f"{sw.name} from t = {sw.at_s:.4f} s (cross-fade over {sw.fade_s:g} s)")
-        result = run(setup, sink, progress)
+        played = sim_compiled.run(setup, sink, progress) if compiled else None
+        result = played[0] if played is not None else run(setup, sink, progress)
     finally:
         sink.close()
     series, scenario, _, _ = load_session(out)

@@ -20,7 +20,7 @@ from platform_motion.envelope import (
 from platform_motion.pose import DOF_NAMES, Pose, PoseAcceleration, PoseVelocity, pose_rotation, rotation_matrix
 from platform_motion.profiles import (HeaveProfile, HeaveSample, NeutralHeave, ProfileError, SineHeave, TiltedSine,
                                      smoothstep7)
-from platform_motion.state import PlatformState, platform_state_at
+from platform_motion.state import PlatformState, PlatformStates, platform_state_at, platform_states
 from platform_motion.stewart import (
     EM1500_GEOMETRY,
     EM8000_GEOMETRY,
@@ -52,6 +52,7 @@ __all__ = [
     "HeaveSample",
     "NeutralHeave",
     "PlatformState",
+    "PlatformStates",
     "Pose",
     "PoseAcceleration",
     "PoseVelocity",
@@ -67,6 +68,7 @@ __all__ = [
     "heave_from_leg_lengths",
     "leg_lengths",
     "platform_state_at",
+    "platform_states",
     "pose_rotation",
     "rotation_matrix",
     "sample_times",

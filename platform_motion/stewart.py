@@ -159,16 +159,23 @@ EM8000_GEOMETRY = StewartGeometry(
 
 def leg_lengths(geometry: StewartGeometry, pose: Pose) -> LegLengths:
     """Inverse kinematics: the six joint-to-joint leg lengths (m) at ``pose``."""
-    (r00, r01, _), (r10, r11, _), (r20, r21, _) = rotation_matrix(pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
-    px, py, pz = pose.x_m, pose.y_m, geometry.neutral_height_m + pose.z_m
+    rotation = rotation_matrix(pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
+    return tuple(leg_lengths_of(geometry, pose.x_m, pose.y_m, pose.z_m, rotation, math.sqrt))  # type: ignore[return-value]
+
+
+def leg_lengths_of(geometry: StewartGeometry, x_m, y_m, z_m, rotation, sqrt=math.sqrt) -> list:
+    """The six leg lengths of a position and a rotation (rows), as floats or as numpy arrays over instants
+    (with sqrt=np.sqrt): the same operations in the same order either way, so the same numbers."""
+    (r00, r01, _), (r10, r11, _), (r20, r21, _) = rotation
+    px, py, pz = x_m, y_m, geometry.neutral_height_m + z_m
     lengths = []
     # Both anchor sets lie in z = 0 of their frames, so only R's first two columns matter.
     for (bx, by, _), (ax, ay, _) in zip(geometry.base_anchors_m, geometry.platform_anchors_m):
         dx = px + r00 * ax + r01 * ay - bx
         dy = py + r10 * ax + r11 * ay - by
         dz = pz + r20 * ax + r21 * ay
-        lengths.append(math.sqrt(dx * dx + dy * dy + dz * dz))
-    return tuple(lengths)  # type: ignore[return-value]
+        lengths.append(sqrt(dx * dx + dy * dy + dz * dz))
+    return lengths
 
 
 def heave_from_leg_lengths(geometry: StewartGeometry, leg_lengths_m: Sequence[float]) -> float:

@@ -25,6 +25,7 @@ import crane_controller  # noqa: F401  (the controller's package must import cle
 from hil import adapter_safety as safety
 from hil import codec
 from hil.arm_query import answer_arm_request
+from hil.faults import sensor_fault_events
 from hil.lockstep import (PHASE_ABORTED, PHASE_DONE, PHASE_START, Interrupted, LockstepTimeout, Mailbox, TICK_STREAM,
                           TickJoin, tick_time_s)
 from hil.messages.heave_hil_pb2 import LoopTiming, PlatformState, SessionStart, Tick, ValveCommand
@@ -111,6 +112,8 @@ class Plant:
         meas = sense_period(self.setup, self.noise, t, self.state, self.u_applied, self.lhv_open,
                             plat.heave, plat.heave_accel, tuple(plat.leg_length), tilt_of(plat))
         self.meas_pub.put(codec.plant_measurement(self.svc.header(t, k), meas, str(self.safety.arm)))
+        for ev in sensor_fault_events(self.noise.faults, t):  # after the measurement: never in its way
+            self.svc.event(ev.kind, ev.detail, t)
         return meas
 
     def apply(self, k: int, t: float, meas, plat: PlatformState, plat_next: PlatformState,
@@ -495,6 +498,7 @@ class RealTimePlant:
         plant.meas_pub.put(codec.plant_measurement(codec.header(t, k, svc.boot, publish_ns), meas, str(plant.safety.arm)))
         self.meas_publish_ns[k] = publish_ns  # the controller's answer is timed from here
         plant.last_meas = meas
+        events.extend(sensor_fault_events(plant.noise.faults, t))  # published with the period's other events
         return PeriodRest(k, t, plat, tilt, out, events, cmds, wake_late_s)
 
     def finish(self, rest: "PeriodRest") -> None:

@@ -314,6 +314,11 @@ def test_scenario_events_play_the_same_in_lockstep_as_in_hil_sim(tmp_path, free_
             a = np.asarray(run.stream(f"hil/local/{stream}")[name])[:1000]
             b = np.asarray(sim.stream(f"hil/local/{stream}")[name])[:1000]
             assert np.array_equal(a, b), f"{stream}.{name} differs between lockstep and hil sim"
+    # Each sensor fault's window opens and closes as a "fault" event of the plant, the same in both.
+    faults = [[e for e in events_of(tmp_path / name) if e[1] == "fault"] for name in ("run.mcap", "sim.mcap")]
+    assert faults[0] == faults[1] and len(faults[0]) == 6, faults
+    assert [d.split(": ")[-1].split()[0] for _s, _k, d in faults[1]] == ["begins", "ends"] * 3
+    assert faults[1][0] == ("plant", "fault", "sensor gyro bias 0.02 rad/s over t = [2.5, 3) s: begins at t = 2.5000 s")
     x_ref = np.asarray(sim.stream("hil/local/controller/status")["x_ref"])
     assert not np.allclose(x_ref[400], x_ref[700])  # the setpoint moved the reference
     heave = np.asarray(sim.stream("hil/local/platform/state")["heave"])

@@ -35,7 +35,6 @@ from numba import njit  # error_model="numpy": a division by zero gives inf/nan,
 
 GRAVITY_MPS2 = 9.81
 N_STATE = 17
-N_WORK = 73  # scratch floats derivatives() needs
 Q, QD, SPOOL, SPOOL_RATE, PRESSURE = 0, 4, 8, 11, 14
 
 PARAM_NAMES = (
@@ -89,63 +88,123 @@ def _signed_root(dp, plam):
     return dp / math.sqrt(plam)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _cylinder(x, p, i):
+    """Cylinder i: moment arm (dl/dq), extension from the retracted end, velocity."""
+    if i == 2:
+        return 1.0, x[Q + 2] - p[QMIN2], x[QD + 2]
+    a = p[C1A + 3 * i]
+    b = p[C1B + 3 * i]
+    ang = x[Q + i] + p[C1PHI + 3 * i]
+    length = math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(ang))
+    arm = a * b * math.sin(ang) / length
+    return arm, length - p[LMIN0 + i], arm * x[QD + i]
+
+
 @njit(cache=True, error_model="numpy")
 def cylinder_kinematics(x, p, out):
     """Per cylinder: moment arm (dl/dq), extension from the retracted end, velocity -> out[3][3]."""
-    for i in range(2):
-        a = p[C1A + 3 * i]
-        b = p[C1B + 3 * i]
-        ang = x[Q + i] + p[C1PHI + 3 * i]
-        length = math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(ang))
-        arm = a * b * math.sin(ang) / length
-        out[i, 0] = arm
-        out[i, 1] = length - p[LMIN0 + i]
-        out[i, 2] = arm * x[QD + i]
-    out[2, 0] = 1.0
-    out[2, 1] = x[Q + 2] - p[QMIN2]
-    out[2, 2] = x[QD + 2]
+    for i in range(3):
+        out[i, 0], out[i, 1], out[i, 2] = _cylinder(x, p, i)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _actuator(x, u, lhv_open, p, i):
+    """Cylinder i's joint torque, piston-pressure rate and spool acceleration."""
+    arm, ext, vel = _cylinder(x, p, i)
+    pres = x[PRESSURE + i]
+    force = pres * p[AP0 + i] - p[PS] * p[AR0 + i]
+    force -= p[FC0 + i] * math.tanh(vel / p[VS0 + i]) + p[FV0 + i] * vel
+    if ext < 0.0:
+        stop = -p[KS0 + i] * ext - p[CS0 + i] * vel
+        force += stop if stop > 0.0 else 0.0
+    elif ext > p[STROKE0 + i]:
+        stop = -p[KS0 + i] * (ext - p[STROKE0 + i]) - p[CS0 + i] * vel
+        force += stop if stop < 0.0 else 0.0
+
+    # Valve and chamber: the valve meters the piston side; the rod side sees supply.
+    spool = x[SPOOL + i]
+    if spool >= 0.0:
+        q_valve = p[QN0 + i] * spool * _signed_root(p[PS] - pres, p[PLAM]) / math.sqrt(p[DPN])
+    else:
+        q_valve = p[QN0 + i] * spool * _signed_root(pres - p[PT], p[PLAM]) / math.sqrt(p[DPN])
+    q_leak = p[CLEAK] * ((p[PS] - pres) - (pres - p[PT]))
+    q_in = q_valve + q_leak if lhv_open else 0.0
+    volume = p[V00 + i] + p[AP0 + i] * (ext if ext > 0.0 else 0.0)
+    dp = p[BETA] / volume * (q_in - p[AP0 + i] * vel)
+    if pres <= 0.0 and dp < 0.0:
+        dp = 0.0  # cavitation: the chamber cannot go below vapour pressure (~0)
+    w = p[WSP]
+    spool_accel = w * w * (u[i] - spool) - 2.0 * p[ZSP] * w * x[SPOOL_RATE + i]
+    return arm * force, dp, spool_accel
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _add_body(a, mass, inertia, c0x, c0y, c1x, c1y, c2x, c2y, c3x, c3y, o0, o1, o2, o3, e0, e1):
+    """One body's share of M (upper triangle, row-major) and of the right-hand side, a = (M 10 | rhs 4).
+
+    Columns c_j = d(body point)/dq_j, o_j its angular rate per qd_j, (e0, e1) = apparent gravity - bias."""
+    return (
+        a[0] + (mass * (c0x * c0x + c0y * c0y) + inertia * o0 * o0),
+        a[1] + (mass * (c0x * c1x + c0y * c1y) + inertia * o0 * o1),
+        a[2] + (mass * (c0x * c2x + c0y * c2y) + inertia * o0 * o2),
+        a[3] + (mass * (c0x * c3x + c0y * c3y) + inertia * o0 * o3),
+        a[4] + (mass * (c1x * c1x + c1y * c1y) + inertia * o1 * o1),
+        a[5] + (mass * (c1x * c2x + c1y * c2y) + inertia * o1 * o2),
+        a[6] + (mass * (c1x * c3x + c1y * c3y) + inertia * o1 * o3),
+        a[7] + (mass * (c2x * c2x + c2y * c2y) + inertia * o2 * o2),
+        a[8] + (mass * (c2x * c3x + c2y * c3y) + inertia * o2 * o3),
+        a[9] + (mass * (c3x * c3x + c3y * c3y) + inertia * o3 * o3),
+        a[10] + mass * (c0x * e0 + c0y * e1),
+        a[11] + mass * (c1x * e0 + c1y * e1),
+        a[12] + mass * (c2x * e0 + c2y * e1),
+        a[13] + mass * (c3x * e0 + c3y * e1),
+    )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _turning(a, inertia, o0, o1, o2, o3, phidd):
+    """A link's angular inertia against the deck's angular acceleration, off the right-hand side."""
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10] - inertia * o0 * phidd,
+            a[11] - inertia * o1 * phidd, a[12] - inertia * o2 * phidd, a[13] - inertia * o3 * phidd)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _solve_spd4(a):
+    """LDL^T solve of M qdd = rhs, a = (M upper triangle 10 | rhs 4), M symmetric positive-definite.
+
+    No square roots and three reciprocals: the solve is one serial chain, and divisions are its slow links."""
+    m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3 = a
+    i0 = 1.0 / m00
+    l10, l20, l30 = m01 * i0, m02 * i0, m03 * i0
+    i1 = 1.0 / (m11 - l10 * m01)
+    e21 = m12 - l20 * m01  # l21 d1
+    e31 = m13 - l30 * m01  # l31 d1
+    l21, l31 = e21 * i1, e31 * i1
+    i2 = 1.0 / (m22 - l20 * m02 - l21 * e21)
+    e32 = m23 - l30 * m02 - l31 * e21  # l32 d2
+    l32 = e32 * i2
+    d3 = m33 - l30 * m03 - l31 * e31 - l32 * e32
+    y1 = b1 - l10 * b0
+    y2 = b2 - l20 * b0 - l21 * y1
+    y3 = b3 - l30 * b0 - l31 * y1 - l32 * y2
+    z3 = y3 / d3
+    z2 = y2 * i2 - l32 * z3
+    z1 = y1 * i1 - l21 * z2 - l31 * z3
+    z0 = b0 * i0 - l10 * z1 - l20 * z2 - l30 * z3
+    return z0, z1, z2, z3
 
 
 @njit(cache=True, error_model="numpy")
-def derivatives(x, u, lhv_open, base, p, dx, tool_accel, work):
+def derivatives(x, u, lhv_open, base, p, dx, tool_accel):
     """dx = f(x) with the base moving by `base` (N_BASE); tool_accel[2]: the tool point's acceleration
     relative to joint 1, in-plane global axes (= the local one without rotation).
 
-    `work` (N_WORK floats) is scratch space, so the integrator allocates nothing per call.
+    Scalars throughout (no scratch arrays): the compiler keeps them in registers.
     """
-    cyl = work[0:9].reshape((3, 3))
-    cylinder_kinematics(x, p, cyl)
-    tau = work[9:13]
-    tau[:] = 0.0
-    for i in range(3):
-        arm, ext, vel = cyl[i, 0], cyl[i, 1], cyl[i, 2]
-        pres = x[PRESSURE + i]
-        force = pres * p[AP0 + i] - p[PS] * p[AR0 + i]
-        force -= p[FC0 + i] * math.tanh(vel / p[VS0 + i]) + p[FV0 + i] * vel
-        if ext < 0.0:
-            stop = -p[KS0 + i] * ext - p[CS0 + i] * vel
-            force += stop if stop > 0.0 else 0.0
-        elif ext > p[STROKE0 + i]:
-            stop = -p[KS0 + i] * (ext - p[STROKE0 + i]) - p[CS0 + i] * vel
-            force += stop if stop < 0.0 else 0.0
-        tau[i] = arm * force
-
-        # Valve and chamber: the valve meters the piston side; the rod side sees supply.
-        spool = x[SPOOL + i]
-        if spool >= 0.0:
-            q_valve = p[QN0 + i] * spool * _signed_root(p[PS] - pres, p[PLAM]) / math.sqrt(p[DPN])
-        else:
-            q_valve = p[QN0 + i] * spool * _signed_root(pres - p[PT], p[PLAM]) / math.sqrt(p[DPN])
-        q_leak = p[CLEAK] * ((p[PS] - pres) - (pres - p[PT]))
-        q_in = q_valve + q_leak if lhv_open else 0.0
-        volume = p[V00 + i] + p[AP0 + i] * (ext if ext > 0.0 else 0.0)
-        dp = p[BETA] / volume * (q_in - p[AP0 + i] * vel)
-        if pres <= 0.0 and dp < 0.0:
-            dp = 0.0  # cavitation: the chamber cannot go below vapour pressure (~0)
-        dx[PRESSURE + i] = dp
-        w = p[WSP]
-        dx[SPOOL + i] = x[SPOOL_RATE + i]
-        dx[SPOOL_RATE + i] = w * w * (u[i] - spool) - 2.0 * p[ZSP] * w * x[SPOOL_RATE + i]
+    tau0, dp0, sa0 = _actuator(x, u, lhv_open, p, 0)
+    tau1, dp1, sa1 = _actuator(x, u, lhv_open, p, 1)
+    tau2, dp2, sa2 = _actuator(x, u, lhv_open, p, 2)
 
     q1, q2, q3, q4 = x[Q], x[Q + 1], x[Q + 2], x[Q + 3]
     phi, phid, phidd = base[B_ANGLE], base[B_RATE], base[B_ACCEL]
@@ -157,136 +216,102 @@ def derivatives(x, u, lhv_open, base, p, dx, tool_accel, work):
     ct, st = math.cos(th), math.sin(th)
     c4, s4 = math.cos(q4), math.sin(q4)
     l1 = p[L1]
+    lc = p[LC]
     grav0, grav1 = apparent_gravity(base, p)
+    turning = phidd != 0.0  # the deck's angular acceleration: d(point)/dphi is the q1 column
+    a = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, tau0, tau1, tau2, 0.0 - p[BP] * w4)
 
-    mm = work[13:29].reshape((4, 4))
-    mm[:, :] = 0.0
-    rhs = work[29:33]
-    rhs[:] = tau
-    rhs[3] -= p[BP] * w4
-    cols = work[33:41].reshape((4, 2))
-    pc = work[41:49].reshape((4, 2))
-    pc[:, :] = 0.0
-    pb0 = 0.0
-    pb1 = 0.0
-    # body: (mass, s along link 2 or -1 for link 1, includes q3 column, includes q4 column)
-    for body in range(4):
-        cols[:, :] = 0.0
-        if body == 0:
-            mass, inertia = p[M1], p[I1]
-            d = p[D1]
-            cols[0, 0], cols[0, 1] = -d * s1, d * c1
-            bias0, bias1 = -d * w1 * w1 * c1, -d * w1 * w1 * s1
-            om = (1.0, 0.0, 0.0, 0.0)
+    # Link 1: its centre of mass at d1 along it.
+    d = p[D1]
+    c0x, c0y = -d * s1, d * c1
+    bias0, bias1 = -d * w1 * w1 * c1, -d * w1 * w1 * s1
+    if turning:
+        bias0 += phidd * c0x
+        bias1 += phidd * c0y
+        a = _turning(a, p[I1], 1.0, 0.0, 0.0, 0.0, phidd)
+    a = _add_body(a, p[M1], p[I1], c0x, c0y, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+                  grav0 - bias0, grav1 - bias1)
+
+    # Links 2, 3 and the payload's pivot P: at s along link 2 (s moves with q3 for the telescope and P).
+    pb0 = pb1 = 0.0
+    pc00 = pc01 = pc10 = pc11 = pc20 = pc21 = 0.0
+    for body in range(1, 4):
+        if body == 1:
+            mass, inertia, s, sd = p[M2], p[I2], p[D2], 0.0
+        elif body == 2:
+            mass, inertia, s, sd = p[M3], p[I3], p[D3] + q3, w3
         else:
-            if body == 1:
-                mass, inertia, s, sd = p[M2], p[I2], p[D2], 0.0
-            elif body == 2:
-                mass, inertia, s, sd = p[M3], p[I3], p[D3] + q3, w3
-            else:
-                mass, inertia, s, sd = p[MC], p[JC], p[L2] + q3, w3
-            cols[0, 0] = -l1 * s1 - s * st
-            cols[0, 1] = l1 * c1 + s * ct
-            cols[1, 0] = s * st
-            cols[1, 1] = -s * ct
-            if body >= 2:
-                cols[2, 0], cols[2, 1] = ct, st
-            bias0 = -l1 * w1 * w1 * c1 - 2.0 * sd * wt * st - s * wt * wt * ct
-            bias1 = -l1 * w1 * w1 * s1 + 2.0 * sd * wt * ct - s * wt * wt * st
-            if body == 3:
-                lc = p[LC]
-                cols[3, 0], cols[3, 1] = lc * c4, lc * s4
-                bias0 += -lc * w4 * w4 * s4
-                bias1 += lc * w4 * w4 * c4
-                om = (0.0, 0.0, 0.0, 1.0)
-            else:
-                om = (1.0, -1.0, 0.0, 0.0)
-        if phidd != 0.0:  # the deck's angular acceleration: d(point)/dphi is the q1 column
-            bias0 += phidd * cols[0, 0]
-            bias1 += phidd * cols[0, 1]
-            if body < 3:
-                for j in range(4):
-                    rhs[j] -= inertia * om[j] * phidd
-        for j in range(4):
-            rhs[j] += mass * (cols[j, 0] * (grav0 - bias0) + cols[j, 1] * (grav1 - bias1))
-            for k in range(j, 4):
-                mm[j, k] += mass * (cols[j, 0] * cols[k, 0] + cols[j, 1] * cols[k, 1]) + inertia * om[j] * om[k]
+            mass, inertia, s, sd = p[MC], p[JC], p[L2] + q3, w3
+        c0x = -l1 * s1 - s * st
+        c0y = l1 * c1 + s * ct
+        c1x = s * st
+        c1y = -s * ct
+        c2x, c2y = (ct, st) if body >= 2 else (0.0, 0.0)
+        bias0 = -l1 * w1 * w1 * c1 - 2.0 * sd * wt * st - s * wt * wt * ct
+        bias1 = -l1 * w1 * w1 * s1 + 2.0 * sd * wt * ct - s * wt * wt * st
         if body == 3:
-            pb0, pb1 = bias0 + p[LC] * w4 * w4 * s4, bias1 - p[LC] * w4 * w4 * c4
-            pc[:, :] = cols
-    for j in range(4):
-        for k in range(j):
-            mm[j, k] = mm[k, j]
-    qdd = work[49:53]
-    _solve_spd4(mm, rhs, work[53:69].reshape((4, 4)), work[69:73], qdd)
+            c3x, c3y = lc * c4, lc * s4
+            bias0 += -lc * w4 * w4 * s4
+            bias1 += lc * w4 * w4 * c4
+            o0, o1, o3 = 0.0, 0.0, 1.0
+        else:
+            c3x, c3y = 0.0, 0.0
+            o0, o1, o3 = 1.0, -1.0, 0.0
+        if turning:
+            bias0 += phidd * c0x
+            bias1 += phidd * c0y
+            if body < 3:
+                a = _turning(a, inertia, o0, o1, 0.0, o3, phidd)
+        a = _add_body(a, mass, inertia, c0x, c0y, c1x, c1y, c2x, c2y, c3x, c3y, o0, o1, 0.0, o3,
+                      grav0 - bias0, grav1 - bias1)
+        if body == 3:
+            pb0, pb1 = bias0 + lc * w4 * w4 * s4, bias1 - lc * w4 * w4 * c4
+            pc00, pc01, pc10, pc11, pc20, pc21 = c0x, c0y, c1x, c1y, c2x, c2y
+    qdd0, qdd1, qdd2, qdd3 = _solve_spd4(a)
+
+    dx[PRESSURE], dx[PRESSURE + 1], dx[PRESSURE + 2] = dp0, dp1, dp2
+    dx[SPOOL_RATE], dx[SPOOL_RATE + 1], dx[SPOOL_RATE + 2] = sa0, sa1, sa2
+    for i in range(3):
+        dx[SPOOL + i] = x[SPOOL_RATE + i]
     for j in range(4):
         dx[Q + j] = x[QD + j]
-        dx[QD + j] = qdd[j]
+    dx[QD], dx[QD + 1], dx[QD + 2], dx[QD + 3] = qdd0, qdd1, qdd2, qdd3
     # Tool point P: the payload's columns without the q4 one, and its bias without the swing term.
-    tool_accel[0] = pc[0, 0] * qdd[0] + pc[1, 0] * qdd[1] + pc[2, 0] * qdd[2] + pb0
-    tool_accel[1] = pc[0, 1] * qdd[0] + pc[1, 1] * qdd[1] + pc[2, 1] * qdd[2] + pb1
+    tool_accel[0] = pc00 * qdd0 + pc10 * qdd1 + pc20 * qdd2 + pb0
+    tool_accel[1] = pc01 * qdd0 + pc11 * qdd1 + pc21 * qdd2 + pb1
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _solve_spd4(a, b, lo, y, out):
-    """Cholesky solve of a 4x4 symmetric positive-definite system into out (lo, y: scratch)."""
-    n = 4
-    lo[:, :] = 0.0
-    for i in range(n):
-        for j in range(i + 1):
-            acc = a[i, j]
-            for k in range(j):
-                acc -= lo[i, k] * lo[j, k]
-            if i == j:
-                lo[i, i] = math.sqrt(acc)
-            else:
-                lo[i, j] = acc / lo[j, j]
-    for i in range(n):
-        acc = b[i]
-        for k in range(i):
-            acc -= lo[i, k] * y[k]
-        y[i] = acc / lo[i, i]
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, n):
-            acc -= lo[k, i] * out[k]
-        out[i] = acc / lo[i, i]
+# derivatives for the RK4 loop, inlined there (passing its seven arrays per stage costs ~10 % of the step);
+# elsewhere a plain call, as numba-inlining its body everywhere multiplies the compile time.
+_derivatives_inlined = njit(inline="always", error_model="numpy")(derivatives.py_func)
 
 
 @njit(cache=True, error_model="numpy")
 def advance_moving(x, u, lhv_open, base_start, base_end, p, dt, steps):
-    """RK4 over `steps` steps of dt with the command held; the base motion (N_BASE) linear across the span."""
-    k1 = np.empty(N_STATE)
-    k2 = np.empty(N_STATE)
-    k3 = np.empty(N_STATE)
-    k4 = np.empty(N_STATE)
+    """RK4 over `steps` steps of dt with the command held; the base motion (N_BASE) linear across the span.
+
+    Returns whether x is still finite (one NaN or inf anywhere makes the sum non-finite)."""
+    k = np.empty((4, N_STATE))  # the four stages' slopes
     tmp = np.empty(N_STATE)
     acc = np.empty(2)
-    work = np.empty(N_WORK)
-    b0 = np.empty(N_BASE)
-    bm = np.empty(N_BASE)
-    b1 = np.empty(N_BASE)
-    span = dt * steps
+    bases = np.empty((3, N_BASE))  # the base at the step's start, middle and end
     for n in range(steps):
         f0 = n / steps
         fm = (n + 0.5) / steps
         f1 = (n + 1.0) / steps
         for i in range(N_BASE):
-            b0[i] = base_start[i] + (base_end[i] - base_start[i]) * f0
-            bm[i] = base_start[i] + (base_end[i] - base_start[i]) * fm
-            b1[i] = base_start[i] + (base_end[i] - base_start[i]) * f1
-        derivatives(x, u, lhv_open, b0, p, k1, acc, work)
+            bases[0, i] = base_start[i] + (base_end[i] - base_start[i]) * f0
+            bases[1, i] = base_start[i] + (base_end[i] - base_start[i]) * fm
+            bases[2, i] = base_start[i] + (base_end[i] - base_start[i]) * f1
+        tmp[:] = x
+        for stage in range(4):  # one call site: the inlined derivatives compiled once, not four times
+            _derivatives_inlined(tmp, u, lhv_open, bases[(stage + 1) // 2], p, k[stage], acc)
+            if stage < 3:
+                h = 0.5 * dt if stage < 2 else dt
+                for i in range(N_STATE):
+                    tmp[i] = x[i] + h * k[stage, i]
         for i in range(N_STATE):
-            tmp[i] = x[i] + 0.5 * dt * k1[i]
-        derivatives(tmp, u, lhv_open, bm, p, k2, acc, work)
-        for i in range(N_STATE):
-            tmp[i] = x[i] + 0.5 * dt * k2[i]
-        derivatives(tmp, u, lhv_open, bm, p, k3, acc, work)
-        for i in range(N_STATE):
-            tmp[i] = x[i] + dt * k3[i]
-        derivatives(tmp, u, lhv_open, b1, p, k4, acc, work)
-        for i in range(N_STATE):
-            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            x[i] += dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
         for i in range(3):
             # Spool end stops and the cavitation floor are hard limits, not dynamics.
             if x[SPOOL + i] > 1.0:
@@ -299,7 +324,7 @@ def advance_moving(x, u, lhv_open, base_start, base_end, p, dt, steps):
                     x[SPOOL_RATE + i] = 0.0
             if x[PRESSURE + i] < 0.0:
                 x[PRESSURE + i] = 0.0
-    return span
+    return math.isfinite(x.sum())
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -321,7 +346,7 @@ def advance(x, u, lhv_open, heave_accel_start, heave_accel_end, p, dt, steps):
 def accelerations_moving(x, u, lhv_open, base, p, tool_accel):
     """qdd (4) at state x with the base moving by `base`, and the tool point's acceleration into tool_accel."""
     dx = np.empty(N_STATE)
-    derivatives(x, u, lhv_open, base, p, dx, tool_accel, np.empty(N_WORK))
+    derivatives(x, u, lhv_open, base, p, dx, tool_accel)
     return dx[QD:QD + 4].copy()
 
 
@@ -374,7 +399,7 @@ def imu_specific_force(x, u, lhv_open, base, p, imu_distance_m, out):
     """
     dx = np.empty(N_STATE)
     acc = np.empty(2)
-    derivatives(x, u, lhv_open, base, p, dx, acc, np.empty(N_WORK))
+    derivatives(x, u, lhv_open, base, p, dx, acc)
     q4, w4 = x[Q + 3], x[QD + 3]
     c4, s4 = math.cos(q4), math.sin(q4)
     grav0, grav1 = apparent_gravity(base, p)

@@ -119,6 +119,17 @@ def base_vector(heave_accel_mps2: float, tilt: DeckTilt) -> np.ndarray:
     return b
 
 
+def base_vectors(heave_accel_mps2: np.ndarray, tilt: DeckTilt) -> np.ndarray:
+    """base_vector at many instants, rows of an (n, N_BASE) array; `tilt`'s fields are arrays over them."""
+    b = np.empty((len(heave_accel_mps2), dyn.N_BASE))
+    b[:, dyn.B_HEAVE_ACCEL] = heave_accel_mps2
+    b[:, dyn.B_ANGLE] = tilt.angle_rad
+    b[:, dyn.B_RATE] = tilt.rate_radps
+    b[:, dyn.B_ACCEL] = tilt.accel_radps2
+    b[:, dyn.B_COS_TILT] = [math.cos(v) for v in np.asarray(tilt.out_of_plane_rad).tolist()]  # libm's, as base_vector
+    return b
+
+
 def initial_state(params: np.ndarray, q: tuple[float, float, float, float], t_s: float = 0.0,
                   tilt: DeckTilt = LEVEL) -> PlantState:
     """At rest at q with each piston pressure holding the crane still (the payload released at q4) on a deck
@@ -151,9 +162,8 @@ def step(params: np.ndarray, state: PlantState, inp: PlantInputs, dt_s: float, s
     """Advance one control period of dt_s * substeps with the command held."""
     x = state.x.copy()
     u = np.array(inp.u, dtype=np.float64)
-    dyn.advance_moving(x, u, inp.load_holding_open, base_vector(inp.heave_accel_start_mps2, inp.tilt_start),
-                       base_vector(inp.heave_accel_end_mps2, inp.tilt_end), params, dt_s, substeps)
-    if not math.isfinite(x.sum()):  # one NaN or inf anywhere makes the sum non-finite
+    if not dyn.advance_moving(x, u, inp.load_holding_open, base_vector(inp.heave_accel_start_mps2, inp.tilt_start),
+                              base_vector(inp.heave_accel_end_mps2, inp.tilt_end), params, dt_s, substeps):
         raise FloatingPointError(f"plant state became non-finite at t={state.t_s + dt_s * substeps:.4f} s: {x}")
     return PlantState(state.t_s + dt_s * substeps, x)
 
@@ -173,14 +183,12 @@ def truth(params: np.ndarray, state: PlantState, heave_m: float, deck_angle_rad:
     """Ground truth in named fields. Global = R(phi) (local + r0) - r0 + [0, heave] (W: joint 1 at neutral)."""
     out = np.empty(dyn.N_TRUTH)
     dyn.truth_vector(state.x, params, heave_m, deck_angle_rad, out)
-    v = out.tolist()
-    return PlantTruth(
-        q=(v[0], v[1], v[2], v[3]),
-        qd=(v[4], v[5], v[6], v[7]),
-        tool_local=(v[8], v[9]),
-        tool_global=(v[10], v[11]),
-        payload_global=(v[12], v[13]),
-        spool=(v[14], v[15], v[16]),
-        p_piston=(v[17], v[18], v[19]),
-        cylinder_position=(v[20], v[21], v[22]),
-    )
+    return truth_of_vector(out.tolist())
+
+
+def truth_of_vector(v: list[float]) -> PlantTruth:
+    """PlantTruth of a dynamics.truth_vector (as floats)."""
+    # Positional, in PlantTruth's field order: q, qd, tool_local, tool_global, payload_global, spool, p_piston,
+    # cylinder_position (keywords cost ~1 us per period).
+    return PlantTruth((v[0], v[1], v[2], v[3]), (v[4], v[5], v[6], v[7]), (v[8], v[9]), (v[10], v[11]), (v[12], v[13]),
+                      (v[14], v[15], v[16]), (v[17], v[18], v[19]), (v[20], v[21], v[22]))

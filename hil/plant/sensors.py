@@ -7,10 +7,12 @@ platform's leg-length feedback, and the optional MRU. Encoders are exact up to t
 from __future__ import annotations
 
 import math
+import operator
 import zlib
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import register_jitable
 
 from . import dynamics as dyn
 from .model import LEVEL, DeckTilt, base_vector
@@ -36,6 +38,27 @@ class NoiseStream:
         self._i += 1
         return float(v)
 
+    def normals(self, n: int) -> list[float]:
+        """The next n normals (as n calls of normal() would give them)."""
+        i = self._i
+        if i + n <= self._block:
+            self._i = i + n
+            return self._buf[i:i + n].tolist()
+        return self.block(n).tolist()
+
+    def block(self, n: int) -> np.ndarray:
+        """The next n normals as an array, refilling block by block as normal() does."""
+        parts, need = [], n
+        while need:
+            if self._i == self._block:
+                self._buf = self._rng.standard_normal(self._block)
+                self._i = 0
+            take = min(need, self._block - self._i)
+            parts.append(self._buf[self._i:self._i + take])
+            self._i += take
+            need -= take
+        return np.concatenate(parts) if parts else np.empty(0)
+
 
 class SensorNoise:
     """Per-run noise state: the streams and the constant biases drawn from them at start."""
@@ -56,6 +79,10 @@ class SensorNoise:
 
     def draw(self, source: str, sigma: float) -> float:
         return sigma * self.streams[source].normal() if self.enabled else 0.0
+
+    def draws(self, source: str, sigma: float, n: int) -> list[float]:
+        """n draws of one source at once (the same numbers as n calls of draw)."""
+        return [sigma * v for v in self.streams[source].normals(n)] if self.enabled else [0.0] * n
 
 
 class Measurement(NamedTuple):
@@ -89,32 +116,37 @@ def sense(
     dyn.imu_specific_force(x, u_applied, load_holding_open, base_vector(heave_accel_mps2, tilt), params,
                            spec.imu_distance_m, force)
     f_t, f_r = force.tolist()
-    w4 = float(x[dyn.QD + 3])
-    counts_per_rad = spec.encoder_counts_per_rev / (2.0 * math.pi)
-    counts = (int(math.floor(x[dyn.Q] * counts_per_rad + 0.5)), int(math.floor(x[dyn.Q + 1] * counts_per_rad + 0.5)))
-    telescope = float(x[dyn.Q + 2]) + noise.draw("telescope_pot", spec.telescope_noise_m)
-    res = spec.telescope_resolution_m
-    telescope = math.floor(telescope / res + 0.5) * res
-    pressures = tuple(float(x[dyn.PRESSURE + i]) + noise.draw("pressure", spec.pressure_noise_Pa) for i in range(3))
-    legs = tuple(length + noise.draw("leg_length", spec.leg_length_noise_m) for length in leg_lengths_m)
+    p0, p1, p2 = noise.draws("pressure", spec.pressure_noise_Pa, 3)
+    a0, a1 = noise.draws("imu_accel", spec.accel_noise_mps2, 2)
+    counts, joints, telescope, gyro, force, pressures = readings(
+        x.tolist(), f_t, f_r, spec.encoder_counts_per_rev / (2.0 * math.pi), spec.telescope_resolution_m,
+        noise.draw("telescope_pot", spec.telescope_noise_m), p0, p1, p2,
+        noise.gyro_bias, noise.draw("imu_gyro", spec.gyro_noise_radps), noise.accel_bias[0], noise.accel_bias[1], a0, a1)
+    legs = tuple(map(operator.add, leg_lengths_m, noise.draws("leg_length", spec.leg_length_noise_m, len(leg_lengths_m))))
     if noise.mru:
         # Slow MRU error: Gauss-Markov with stationary sigma = max(5 cm, 5 % of heave).
         tau = spec.mru_time_constant_s
         sigma = max(spec.mru_heave_noise_m, spec.mru_heave_error_fraction * abs(heave_m))
         a = math.exp(-dt_s / tau)
         noise.mru_error_m = a * noise.mru_error_m + math.sqrt(1.0 - a * a) * noise.draw("mru", sigma)
-    m = Measurement(
-        t_s=t_s,
-        encoder_counts=counts,
-        joint_angles_rad=(counts[0] / counts_per_rad, counts[1] / counts_per_rad),
-        telescope_m=telescope,
-        gyro_radps=w4 + noise.gyro_bias + noise.draw("imu_gyro", spec.gyro_noise_radps),
-        specific_force_mps2=(
-            f_t + noise.accel_bias[0] + noise.draw("imu_accel", spec.accel_noise_mps2),
-            f_r + noise.accel_bias[1] + noise.draw("imu_accel", spec.accel_noise_mps2),
-        ),
-        piston_pressure_Pa=pressures,
-        leg_lengths_m=legs,
-        mru_heave_m=heave_m + noise.mru_error_m,
-    )
+    # Positional, in Measurement's field order (keywords cost ~1 us here).
+    m = Measurement(t_s, counts, joints, telescope, gyro, force, pressures, legs, heave_m + noise.mru_error_m)
     return noise.faults.apply(m) if noise.faults else m
+
+
+@register_jitable
+def readings(x, f_t, f_r, counts_per_rad, telescope_resolution_m, telescope_draw, pressure_draw0, pressure_draw1,
+             pressure_draw2, gyro_bias, gyro_draw, accel_bias0, accel_bias1, accel_draw0, accel_draw1):
+    """The crane's readings at state x from the IMU's specific force and the noise drawn for them.
+
+    (encoder counts, joint angles, telescope, gyro, specific force, piston pressures); numba compiles it
+    for hil.sim_compiled, Python runs it for sense: one implementation."""
+    c0 = int(math.floor(x[dyn.Q] * counts_per_rad + 0.5))
+    c1 = int(math.floor(x[dyn.Q + 1] * counts_per_rad + 0.5))
+    res = telescope_resolution_m
+    telescope = math.floor((x[dyn.Q + 2] + telescope_draw) / res + 0.5) * res
+    pressures = (x[dyn.PRESSURE] + pressure_draw0, x[dyn.PRESSURE + 1] + pressure_draw1,
+                 x[dyn.PRESSURE + 2] + pressure_draw2)
+    gyro = x[dyn.QD + 3] + gyro_bias + gyro_draw
+    force = (f_t + accel_bias0 + accel_draw0, f_r + accel_bias1 + accel_draw1)
+    return (c0, c1), (c0 / counts_per_rad, c1 / counts_per_rad), telescope, gyro, force, pressures
