@@ -11,7 +11,7 @@ It must never slow the control loop, so it only ever drops:
 
 * it takes the services' viz taps, not the control streams: each tapped publisher copies every
   ``keys.VIZ_TAP_EVERY``-th sample to ``@viz/<service>/<stream>``, and only while a viewer
-  listens (a Zenoh matching listener), so the router forwards a quarter of the traffic to it
+  listens (a Zenoh matching listener), so the router forwards a tenth of the traffic to it
   and nothing at all when no viewer runs;
 * samples land in a bounded Zenoh ring channel (``zenoh.handlers.RingChannel``) filled by
   Zenoh's own threads without Python: when this process falls behind, the oldest samples are
@@ -45,8 +45,9 @@ from hil.transport import keys
 
 READY_LINE = "ready"
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
-DEFAULT_RATE_HZ = 50.0  # per stream, in session time: what a person can follow, 1/4 of the control rate
-DEFAULT_FLUSH_S = 0.2
+DEFAULT_RATE_HZ = 20.0  # per stream, in session time: what a person can follow (the taps' rate at 200 Hz)
+DEFAULT_FLUSH_S = 0.5  # rerun's work in few, larger batches: fewer bursts beside the loop
+IDLE_POLL_S = 0.02  # an empty ring is looked at again after this (each look is a wake-up on a loop core)
 DEFAULT_QUEUE = 8192  # samples held by the ring channel (~1 s of a lockstep session at full speed)
 _NUMERIC = {FieldDescriptor.CPPTYPE_DOUBLE, FieldDescriptor.CPPTYPE_FLOAT, FieldDescriptor.CPPTYPE_INT32,
             FieldDescriptor.CPPTYPE_INT64, FieldDescriptor.CPPTYPE_UINT32, FieldDescriptor.CPPTYPE_UINT64,
@@ -252,7 +253,7 @@ def open_sink(sink: str | None, session: str):
 
 
 def viewed_key_exprs(session: str) -> list[str]:
-    """What the viewer subscribes to: the services' viz taps (a quarter of each control stream,
+    """What the viewer subscribes to: the services' viz taps (a tenth of each control stream,
     sent only while someone listens), events and health; never the full-rate streams, which
     would make the router copy every control message once more."""
     prefix = keys.session_prefix(session)
@@ -304,7 +305,7 @@ def run_viewer(session: str, endpoints, sink: str | None, geometry_m: tuple[floa
                 logger.flush()
                 next_flush = now + flush_s
             if n == 0:
-                idle.wait(0.005)  # nothing queued: poll the ring again shortly
+                idle.wait(IDLE_POLL_S)
         while drain():
             pass
         logger.flush()

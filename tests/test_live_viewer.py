@@ -52,9 +52,9 @@ def test_hil_run_viewer_writes_an_rrd_with_the_review_entities(live_run):
     rrd, mcap, _ = live_run
     rows = _rrd_rows(rrd)
     assert EXPECTED_ENTITIES <= set(rows), sorted(EXPECTED_ENTITIES - set(rows))
-    # 2 s decimated to 50 Hz of session time: 100 rows per stream (fewer only if samples were dropped)
+    # 2 s at the taps' 20 Hz of session time: 40 rows per stream (fewer only if samples were dropped)
     for entity in ("/streams/plant/state/q", "/world/platform/crane", "/streams/controller/command/u"):
-        assert 50 <= rows[entity] <= 101, (entity, rows[entity])
+        assert 20 <= rows[entity] <= 41, (entity, rows[entity])
     assert rows["/events"] >= 1
     # the same entity paths as `hil review`'s .rrd of the recording
     from hil.review import open_session

@@ -16,7 +16,9 @@ ROOT = "hil"
 LIVELINESS_CHUNK = "@live"
 # Decimated copies for live viewers (verbatim too: the recorder never takes them twice).
 VIZ_TAP_CHUNK = "@viz"
-VIZ_TAP_EVERY = 4  # a tap carries every 4th sample: 50 Hz of a 200 Hz stream, what a person can follow
+# A tap carries every 10th sample: 20 Hz of a 200 Hz stream, what a person can follow; every 4th cost the
+# real-time loop's p99 measurably more on 2 cores (benchmarks.viewer_overhead, docs/realtime.md).
+VIZ_TAP_EVERY = 10
 VIZ_TAPPED = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status")
 # One key-expression chunk: no '/', no wildcards, no '$', '?', '#', and not verbatim ('@').
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
