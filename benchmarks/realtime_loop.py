@@ -12,7 +12,8 @@ Python router, as `hil run` deploys them) and reads the adapter's plant/timing s
 * a missed deadline = a period whose command had not reached the adapter when the next began.
 
 The floor is benchmarks.zenoh_floor.measure_floor (ping-pong RTT, 150 B, control QoS) in the
-same topology (router) and, for reference, peer to peer (hil run has no peer topology yet).
+same topology (router) and, for reference, peer to peer (this benchmark runs the router layout; `hil run
+--loop-link peer|mesh` links the loop directly, and `lockstep_speed` measures those layouts).
 Prints numbers; not a test.
 """
 from __future__ import annotations

@@ -37,7 +37,7 @@ class ControllerParams:
     accel_filter_s: float = 0.02  # low-pass on the command's derivative (~ the actuators' lag)
     max_spool: float = 1.0  # |u| beyond which the whole joint-velocity vector is scaled down
     path_lead_s: float = 0.03  # xd_ref += lead * (planned path + swing-damping acceleration): the actuators' lag
-    swing_free_ramp: float = 0.055  # moves planned for the payload (SwingFreeMove) with this ramp share; 0: off
+    swing_free_ramp: float = 0.06  # moves planned for the payload (SwingFreeMove) with this ramp share; 0: off
 
 
 @dataclass(frozen=True)

@@ -67,7 +67,7 @@ class ControllerSpec:
     estimator_angle_gain: float = field(default=0.5, metadata={"min": 0.0})
     estimator_bias_gain: float = field(default=0.06, metadata={"min": 0.0})
     path_lead_s: float = field(default=0.03, metadata={"min": 0.0, "max": 0.1})  # xd_ref += lead * planned accel
-    swing_free_ramp: float = field(default=0.055, metadata={"min": 0.0, "max": 0.25})  # share of a move; 0: plain
+    swing_free_ramp: float = field(default=0.06, metadata={"min": 0.0, "max": 0.25})  # share of a move; 0: plain
 
 
 @dataclass(frozen=True)

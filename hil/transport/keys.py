@@ -168,8 +168,8 @@ STREAMS: tuple[StreamSpec, ...] = (
                            "interval, count and the session times around it"),
     StreamSpec("lockstep", "tick", "heave_hil.Tick", None, True,
                description="lockstep mode only: the session clock steps every participant"),
-    StreamSpec("@viz/<service>", "<stream>", "as the tapped stream", 50.0, False,
-               description="every 4th sample of platform/state, plant/measurement, plant/state, controller/command "
+    StreamSpec("@viz/<service>", "<stream>", "as the tapped stream", 20.0, False,
+               description=f"every {VIZ_TAP_EVERY}th sample of platform/state, plant/measurement, plant/state, controller/command "
                            "and controller/status, published only while a live viewer subscribes"),
     StreamSpec(EACH_SERVICE, "", "liveliness token (no payload)", None, False, kind="liveliness",
                description="present while the service's Zenoh session is alive"),
