@@ -27,6 +27,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 import hil.run_session as rs
 from benchmarks.proc import rss_kib
 from benchmarks.zenoh_floor import cores, measure_floor
@@ -135,11 +137,22 @@ def long_run(hours: float, loop_link: str, out: Path | None) -> None:
           f"recording {size_mb:.0f} MB, ok={outcome.ok} {outcome.failures or ''}")
     print(f"  first simulated minute {first:6.0f} ticks/s   last simulated minute {last:6.0f} ticks/s   "
           f"last/first {last / first:.3f} (target within 5 %)")
-    per_minute = [probe.rate_over(m * minute, (m + 1) * minute) for m in range(int(duration_s // minute))]
-    per_minute = sorted(r for r in per_minute if r == r)
-    if per_minute:
-        print(f"  per simulated minute: min {per_minute[0]:.0f}, median {statistics.median(per_minute):.0f}, "
-              f"max {per_minute[-1]:.0f} ticks/s over {len(per_minute)} minutes (a shared host's load shows here)")
+    by_minute = [(m, probe.rate_over(m * minute, (m + 1) * minute)) for m in range(int(duration_s // minute))]
+    by_minute = [(m, r) for m, r in by_minute if r == r]
+    if by_minute:
+        rates = sorted(r for _m, r in by_minute)
+        median = statistics.median(rates)
+        print(f"  per simulated minute: min {rates[0]:.0f}, median {median:.0f}, "
+              f"max {rates[-1]:.0f} ticks/s over {len(rates)} minutes (a shared host's load shows here)")
+    if len(by_minute) >= 10:
+        # Drift, not noise: a least-squares line through every minute's rate, and the first against the last
+        # five minutes (one minute each end is at the mercy of whatever else the host did then).
+        slope, _ = np.polyfit([m for m, _r in by_minute], [r for _m, r in by_minute], 1)
+        span = by_minute[-1][0] - by_minute[0][0]
+        head = statistics.median(r for _m, r in by_minute[:5])
+        tail = statistics.median(r for _m, r in by_minute[-5:])
+        print(f"  drift: fitted line {100 * slope * span / median:+.1f} % of the median over the run; "
+              f"median of the last 5 minutes / first 5: {tail / head:.3f}")
     if probe.rss_kib:
         rss = [r for _w, r in probe.rss_kib]
         quarter = max(1, len(rss) // 4)
