@@ -13,8 +13,9 @@ Runs alternate floor / session, so slow drift of a shared machine hits both alik
 
 --hours H runs one session of H hours of simulated time and prints the tick rate over its first
 and its last simulated minute (target: within 5 %), from the plant's progress reports (2 Hz,
-session time vs this process's clock), and the recorder's resident memory (RSS) sampled from
-/proc along the run.
+session time vs this process's clock), the drift (a line fitted through every minute's rate, and
+the last five minutes against the first five), and the recorder's resident memory (RSS) sampled
+from /proc along the run.
 """
 from __future__ import annotations
 
