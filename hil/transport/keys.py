@@ -17,7 +17,7 @@ LIVELINESS_CHUNK = "@live"
 # Decimated copies for live viewers (verbatim too: the recorder never takes them twice).
 VIZ_TAP_CHUNK = "@viz"
 # A tap carries every 10th sample: 20 Hz of a 200 Hz stream, what a person can follow; every 4th cost the
-# real-time loop's p99 measurably more on 2 cores (benchmarks.viewer_overhead, docs/realtime.md).
+# non-FIFO real-time loop's p99 ~0.3 ms more on 2 cores (benchmarks.viewer_overhead; README, "Benchmarks").
 VIZ_TAP_EVERY = 10
 VIZ_TAPPED = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status")
 # One key-expression chunk: no '/', no wildcards, no '$', '?', '#', and not verbatim ('@').
