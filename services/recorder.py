@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hil.messages import EventKind
-from hil.messages.heave_hil_pb2 import (ClockDiagnostic, Event, Health, HeaderOnly, LoopTiming, PlatformState,
+from hil.messages.heave_hil_pb2 import (ClockDiagnostic, Event, Header, Health, HeaderOnly, LoopTiming, PlatformState,
                                         RecorderStatus, RecordingLoss, SessionStart, Tick)
 from hil.recording.clock_table import ClockTable, RoundResult
 from hil.recording.seq_ledger import Arrival, Gap, SeqLedger
@@ -53,6 +53,16 @@ CLOCK_TIMEOUT_S = 0.5
 PENDING_LIMIT_S = 3.0  # a sender that answers no clock query by then is written uncorrected
 PENDING_MAX = 200_000  # messages held for unmeasured senders, in all (beyond: written uncorrected)
 LOSS_GRACE_S = 5.0  # a seq hole not refilled this long after it opened is lost (recovery answers in ms)
+
+
+def header_of(payload: bytes) -> Header:
+    """The header (field 1) of one of our messages. Parsed alone when it comes first, as our encoders
+    put it: HeaderOnly would copy the rest of the payload into its unknown fields (~0.4 us)."""
+    if len(payload) > 2 and payload[0] == 0x0A and payload[1] < 0x80 and 2 + payload[1] <= len(payload):
+        return Header.FromString(payload[2:2 + payload[1]])
+    # A fresh message each time: parsing into a reused one grows its arena by the unknown fields
+    # (the rest of the payload) on every call, a leak of ~the payload.
+    return HeaderOnly.FromString(payload).header
 
 
 @dataclass(slots=True)
@@ -84,6 +94,7 @@ class Recorder:
         self.types[self.status_topic] = RecorderStatus
         self.out = out
         self.received = 0  # samples taken from Zenoh (cumulative)
+        self.after_close = 0  # samples that came once the file was closed
         self._status_seq = 0
         self._status_last = (time.monotonic(), 0)  # (when, received) of the previous status
         for tp, cls in self.types.items():
@@ -120,55 +131,63 @@ class Recorder:
 
     # -- samples (Zenoh's threads) ------------------------------------------------------------
     def on_sample(self, r) -> None:
+        key, payload = r.key, r.payload
         with self.lock:
+            if self.mcap.closed:  # after the session's end (a late health or status): not part of it
+                self.after_close += 1
+                return
             self.received += 1
-            if not self.channel_for(r.key):
+            if key not in self.types and not self.channel_for(key):
                 self.svc.count("drops")
                 return
-            if r.key == self.start_topic:
-                self.t0_ns = SessionStart.FromString(r.payload).t0_ns
-            if r.key in self.headerless:
-                self._write(Frame(r.key, r.payload, r.receive_time_ns, r.receive_time_ns, 0), 0)
+            if key == self.start_topic:
+                self.t0_ns = SessionStart.FromString(payload).t0_ns
+            if key in self.headerless:
+                self._write(key, payload, r.receive_time_ns, r.receive_time_ns, 0, 0)
                 return
             try:
-                # A fresh message each time: parsing into a reused one grows its arena by the
-                # unknown fields (the rest of the payload) on every call, a leak of ~the payload.
-                header = HeaderOnly.FromString(r.payload).header
+                header = header_of(payload)
             except Exception:
                 self.svc.count("rejected_inputs")
-                self._write(Frame(r.key, r.payload, r.receive_time_ns, r.receive_time_ns, 0), 0)
+                self._write(key, payload, r.receive_time_ns, r.receive_time_ns, 0, 0)
                 return
-            now_s = time.monotonic()
-            if self.ledger.arrive(r.key, header.boot, header.seq, header.t, now_s) is Arrival.DUPLICATE:
+            boot, seq = header.boot, header.seq  # each upb field read builds an object: read once
+            if self.ledger.arrive(key, boot, seq, header.t, time.monotonic()) is Arrival.DUPLICATE:
                 return  # a recovery replayed what the file already has
-            frame = Frame(r.key, r.payload, r.receive_time_ns, header.publish_time_ns or r.receive_time_ns, header.seq)
-            offset = self.clocks.offset_ns(header.boot)
-            if offset is None and header.boot not in self.uncorrected and self.pending_count < PENDING_MAX:
-                self.pending.setdefault(header.boot, (now_s, []))[1].append(frame)
-                self.pending_count += 1
-                return
+            publish_ns = header.publish_time_ns or r.receive_time_ns
+            offset = self.clocks.offset_ns(boot)
             if offset is None:
-                self.uncorrected[header.boot] = self.uncorrected.get(header.boot, 0) + 1
-            self._write(frame, offset or 0)
+                if boot not in self.uncorrected and self.pending_count < PENDING_MAX:
+                    held = self.pending.setdefault(boot, (time.monotonic(), []))[1]
+                    held.append(Frame(key, payload, r.receive_time_ns, publish_ns, seq))
+                    self.pending_count += 1
+                    return
+                self.uncorrected[boot] = self.uncorrected.get(boot, 0) + 1
+                offset = 0
+            self._write(key, payload, r.receive_time_ns, publish_ns, seq, offset)
 
     def on_miss(self, count: int) -> None:
         with self.lock:
             self.zenoh_misses += count
 
-    def _write(self, f: Frame, offset_ns: int) -> None:
+    def _write(self, key: str, payload: bytes, receive_ns: int, publish_ns: int, seq: int, offset_ns: int) -> None:
         """Under self.lock: one message, publish time moved onto this recorder's clock."""
-        if not self.mcap.write(f.key, f.payload, f.receive_ns, max(0, f.publish_ns - offset_ns), f.seq):
+        if not self.mcap.write(key, payload, receive_ns, max(0, publish_ns - offset_ns), seq):
             self.svc.count("drops")
             return
-        entry = self.progress.setdefault(f.key, [0, -1])
-        entry[0] += 1
-        entry[1] = max(entry[1], f.seq)
+        entry = self.progress.get(key)
+        if entry is None:
+            self.progress[key] = [1, seq]
+        else:
+            entry[0] += 1
+            if seq > entry[1]:
+                entry[1] = seq
 
     def _release(self, boot: str, offset_ns: int) -> None:
         _, frames = self.pending.pop(boot, (0.0, []))
         self.pending_count -= len(frames)
         for f in frames:
-            self._write(f, offset_ns)
+            self._write(f.key, f.payload, f.receive_ns, f.publish_ns, f.seq, offset_ns)
 
     # -- clock and loss bookkeeping (the clock thread) ------------------------------------------
     def clock_round(self, service: str) -> RoundResult | None:
@@ -361,7 +380,8 @@ def run(svc: Service) -> None:
         clock_thread.join(2 * CLOCK_PINGS * CLOCK_TIMEOUT_S)
         stats = rec.close()
         svc.record_loop(t0, time.perf_counter() - t0)
-        print(f"recorder: {stats.messages_written} messages to {out}", flush=True)
+        late = f" ({rec.after_close} arrived after the close, not written)" if rec.after_close else ""
+        print(f"recorder: {stats.messages_written} messages to {out}{late}", flush=True)
 
 
 if __name__ == "__main__":

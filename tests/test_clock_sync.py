@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hil.clock_sync import Exchange, OffsetWindow, UncertaintyAlarm, best_of
 from hil.recording.clock_table import ClockTable
@@ -102,6 +104,27 @@ def test_ledger_keeps_edge_times_of_old_holes_over_long_runs():
     assert (gap.first_seq, gap.last_seq, gap.after_t_s, gap.before_t_s) == (1, 9, 0.0, 0.05)
 
 
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 60), min_size=1, max_size=120))
+def test_ledger_gaps_equal_a_brute_force_count_of_what_is_missing(seqs):
+    led = SeqLedger()
+    for seq in seqs:
+        led.arrive("a", "b", seq, seq * 0.5)
+    start = seqs[0]  # the run starts at its first sample: anything below it counts as a duplicate
+    seen = {seq for seq in seqs if seq >= start}
+    missing = sorted(set(range(start, max(seen) + 1)) - seen)
+    runs = []
+    for seq in missing:
+        if runs and runs[-1][1] == seq - 1:
+            runs[-1][1] = seq
+        else:
+            runs.append([seq, seq])
+    assert [(g.first_seq, g.last_seq, g.after_t_s, g.before_t_s) for g in led.gaps()] == \
+        [(first, last, (first - 1) * 0.5, (last + 1) * 0.5) for first, last in runs]
+    assert led.missing() == len(missing)
+    assert led.duplicates == len(seqs) - len(seen)  # every arrival but the first of each accepted seq
+
+
 @pytest.mark.parametrize("spec, service, expected", [
     (None, "controller", 0), ("", "controller", 0), ("controller=250000000", "controller", 250_000_000),
     ("plant=5,controller=-7", "controller", -7), ("plant=5", "controller", 0),
@@ -113,3 +136,16 @@ def test_fake_clock_offset_spec(spec, service, expected):
 def test_fake_clock_offset_spec_rejects_a_bad_value():
     with pytest.raises(SystemExit, match="HIL_FAKE_CLOCK_OFFSET_NS"):
         fake_clock_offset_ns("controller", "controller=lots")
+
+
+@settings(max_examples=200, deadline=None)
+@given(t=st.floats(allow_nan=False), seq=st.integers(0, 2**64 - 1), boot=st.text(max_size=150),  # past 127 B: the fallback
+       publish_ns=st.integers(-2**63, 2**63 - 1), q=st.lists(st.floats(allow_nan=False), max_size=4))
+def test_recorders_header_read_equals_protobufs(t, seq, boot, publish_ns, q):
+    from hil.messages.heave_hil_pb2 import Header, PlantState
+    from services.recorder import header_of
+
+    header = Header(t=t, seq=seq, boot=boot, publish_time_ns=publish_ns)
+    payload = PlantState(header=header, q=q, arm_state="ARMED").SerializeToString()
+    assert header_of(payload) == header
+    assert header_of(PlantState(q=q).SerializeToString()) == Header()  # no header: the default, as protobuf reads it

@@ -35,10 +35,11 @@ class Gap:
         return self.last_seq - self.first_seq + 1
 
 
-@dataclass
+@dataclass(slots=True)
 class _Run:
     highest: int
-    times_s: dict[int, float] = field(default_factory=dict)  # seq -> header.t, kept at hole edges
+    highest_t_s: float
+    times_s: dict[int, float] = field(default_factory=dict)  # seq -> header.t, of hole edges only
     holes: list[list] = field(default_factory=list)          # [first, last, opened_s], ascending seq
 
 
@@ -51,17 +52,18 @@ class SeqLedger:
         """Account for one sample; `now_s` (any clock of the caller's) dates a hole it opens."""
         run = self._runs.get((topic, boot))
         if run is None:
-            self._runs[(topic, boot)] = _Run(highest=seq, times_s={seq: t_s})
+            self._runs[(topic, boot)] = _Run(highest=seq, highest_t_s=t_s)
             return Arrival.NEXT
-        if seq == run.highest + 1:
+        if seq == run.highest + 1:  # the hot path (every in-order sample): two stores, nothing kept
             run.highest = seq
-            run.times_s[seq] = t_s
-            self._trim_times(run)
+            run.highest_t_s = t_s
             return Arrival.NEXT
         if seq > run.highest + 1:
             run.holes.append([run.highest + 1, seq - 1, now_s])
+            run.times_s[run.highest] = run.highest_t_s
             run.times_s[seq] = t_s
             run.highest = seq
+            run.highest_t_s = t_s
             return Arrival.AHEAD
         for i, (first, last, opened) in enumerate(run.holes):
             if first <= seq <= last:
@@ -89,13 +91,5 @@ class SeqLedger:
         """Close a gap as lost: a sample of it arriving later counts as a duplicate."""
         run = self._runs[(gap.topic, gap.boot)]
         run.holes = [h for h in run.holes if not (h[0] >= gap.first_seq and h[1] <= gap.last_seq)]
-
-    @staticmethod
-    def _trim_times(run: _Run) -> None:
-        # keep only the times a gap report needs: the hole edges and the highest seq
-        if len(run.times_s) < 64:
-            return
-        keep = {run.highest}
-        for first, last, _ in run.holes:
-            keep.update((first - 1, last + 1))
-        run.times_s = {s: t for s, t in run.times_s.items() if s in keep}
+        edges = {edge for first, last, _ in run.holes for edge in (first - 1, last + 1)}
+        run.times_s = {seq: t for seq, t in run.times_s.items() if seq in edges}  # bounded by the open holes

@@ -1,4 +1,4 @@
-"""McapRecorder: writes protobuf payloads, as received, into one MCAP file.
+"""McapRecorder: writes protobuf payloads, as received, into one MCAP file (via ChunkWriter).
 
 Loss bound on ``kill -9``: chunks are closed and the file object flushed to the OS at
 least every ``flush_interval_s`` of (injectable) clock time, so a torn file still holds
@@ -21,15 +21,18 @@ import time
 from typing import IO, Any, Callable, Mapping
 
 from google.protobuf.message import DecodeError, Message
-from mcap.writer import CompressionType, Writer
-
 from hil.messages import file_descriptor_set, schema_name
+from hil.recording.chunk_writer import ChunkWriter
 
 _log = logging.getLogger(__name__)
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": ""}  # option name -> the MCAP chunk's compression field
 _UINT64_LIMIT = 1 << 64
 _UINT32_MASK = 0xFFFFFFFF
+
+
+def _is_uint64(value: object) -> bool:
+    return type(value) is int and 0 <= value < _UINT64_LIMIT
 
 
 class RecorderClosed(RuntimeError):
@@ -51,7 +54,7 @@ class RecorderStats:
 
 
 class McapRecorder:
-    """A context manager over :class:`mcap.writer.Writer` with a bounded-loss flush policy.
+    """A context manager over :class:`ChunkWriter` with a bounded-loss flush policy.
 
     :param output: file path or binary file object (left open when given as an object).
     :param flush_interval_s: close the chunk and flush to the OS at least this often, s.
@@ -93,11 +96,7 @@ class McapRecorder:
         else:
             self._stream = output
             self._owns_stream = False
-        self._writer = Writer(
-            self._stream,
-            chunk_size=chunk_size,
-            compression=_COMPRESSION[compression],
-        )
+        self._writer = ChunkWriter(self._stream, chunk_size=chunk_size, compression=_COMPRESSION[compression])
         self._writer.start(profile=profile, library=library)
         self._flush_interval_s = float(flush_interval_s)
         self._clock = clock
@@ -193,24 +192,14 @@ class McapRecorder:
                     return self._reject_locked(
                         "rejected_payloads", f"{topic}: not a {schema_name(entry[1])}: {exc}"
                     )
-            # Checked here: a bad value would fail half-way into the chunk buffer and corrupt it.
-            if not (type(log_time_ns) is int and type(publish_time_ns) is int
-                    and 0 <= log_time_ns < _UINT64_LIMIT and 0 <= publish_time_ns < _UINT64_LIMIT):
-                return self._reject_locked(
-                    "rejected_times",
-                    f"{topic}: times must be uint64 ns, got {log_time_ns!r}, {publish_time_ns!r}",
-                )
             if self._closed:
                 return self._reject_locked("write_errors", "write after close")
-            try:
-                self._writer.add_message(
-                    channel_id=entry[0],
-                    log_time=log_time_ns,
-                    data=payload,
-                    publish_time=publish_time_ns,
-                    sequence=int(sequence) & _UINT32_MASK,
-                )
+            try:  # ChunkWriter checks every field before it appends a byte: a refusal leaves the chunk whole
+                self._writer.add_message(entry[0], log_time_ns, payload, publish_time_ns, int(sequence) & _UINT32_MASK)
             except Exception as exc:  # telemetry must not stop the caller's loop
+                if not _is_uint64(log_time_ns) or not _is_uint64(publish_time_ns):
+                    return self._reject_locked(
+                        "rejected_times", f"{topic}: times must be uint64 ns, got {log_time_ns!r}, {publish_time_ns!r}")
                 if self._strict:
                     raise
                 self._count_error("write_errors", f"{topic}: {type(exc).__name__}: {exc}")
@@ -237,8 +226,7 @@ class McapRecorder:
             written = 0
             try:
                 for index, payload, log_ns, pub_ns, seq in frames:
-                    add(channel_id=channel_ids[index], log_time=log_ns, data=payload, publish_time=pub_ns,
-                        sequence=seq & _UINT32_MASK)
+                    add(channel_ids[index], log_ns, payload, pub_ns, seq & _UINT32_MASK)
                     written += 1
                     self.stats.payload_bytes_written += len(payload)
             except Exception as exc:  # telemetry must not stop the caller's loop
