@@ -15,7 +15,7 @@ from . import actuator, kinematics, redundancy, swing
 from .cylinders import cylinder_arms
 from .estimator import ESTIMATE_UNSTARTED, EstimatorGains, PendulumEstimate, estimate_step
 from .model import NominalModel
-from .trajectory import MinimumJerkMove, SwingFreeMove, ToolReference, hold, swing_free
+from .trajectory import MinimumJerkMove, SwingFreeMove, ToolReference, TrackingLoop, hold, swing_free
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,7 @@ class ControllerParams:
     max_spool: float = 1.0  # |u| beyond which the whole joint-velocity vector is scaled down
     path_lead_s: float = 0.03  # xd_ref += lead * (planned path + swing-damping acceleration): the actuators' lag
     swing_free_ramp: float = 0.06  # moves planned for the payload (SwingFreeMove) with this ramp share; 0: off
+    swing_free_lag_compensation: bool = True  # their velocity reference inverts the nominal tracking loop
 
 
 @dataclass(frozen=True)
@@ -124,13 +125,21 @@ def reset_integrators(state: ControllerState) -> ControllerState:
     return state._replace(started=False, swing=swing.SWING_REST, tool_accel_estimate=(0.0, 0.0))
 
 
+def tracking_loop(p: ControllerParams) -> TrackingLoop:
+    """This controller's tool-point tracking loop as the planner models it (nominal valves, its own gains)."""
+    hyd = p.model.hydraulics
+    return TrackingLoop(hyd.spool_natural_freq_hz, hyd.spool_damping, 0.5 / p.rate_hz, p.path_lead_s,
+                        p.pid.kp_per_s, p.pid.ki_per_s2)
+
+
 def plan_move(p: ControllerParams, move: MinimumJerkMove) -> MinimumJerkMove | SwingFreeMove:
     """A move as this controller will follow it: planned for the payload when swing damping is on."""
-    if p.swing_damping == "off" or p.swing_free_ramp <= 0.0 or move.duration_s <= 0.0 or move.start_m == move.end_m:
+    if (p.swing_damping == "off" or p.swing_free_ramp <= 0.0 or move.duration_s <= 0.0
+            or move.start_m[0] == move.end_m[0]):
         return move
     payload = p.model.payload
     length = payload.inertia_pivot_kgm2 / (payload.mass_kg * payload.com_distance_m)
-    return swing_free(move, length, p.swing_free_ramp)
+    return swing_free(move, length, p.swing_free_ramp, loop=tracking_loop(p) if p.swing_free_lag_compensation else None)
 
 
 def set_move(state: ControllerState, move: MinimumJerkMove | SwingFreeMove) -> ControllerState:

@@ -15,8 +15,12 @@ reading q4 = atan2(f_t / k, f_r).
 
 A constant accelerometer bias looks exactly like an angle (0.02 m/s^2 reads as 0.15 deg), so it
 is learnt where the angle is known: a pendulum that is still while the tool does not accelerate
-horizontally hangs along gravity, q4 = 0 (a zero-velocity update). Then the residual f_t - k a_P1
-is the bias, followed with rate ka.
+horizontally hangs along gravity, q4 = -atan(a_P1 / g') ~ 0 (a zero-velocity update). Then the
+residual f_t - k a_P1 is the bias (followed with rate ka), the gyro reads its own bias (rate kg),
+and the angle is pulled to the hanging one (rate ka): what the angle picked up from the gyro bias
+before it was known goes too. "Still" is judged from the raw gyro alone, its 0.2 s average against
+its 1 s average (a swing shows as their difference; a gyro bias, not yet learnt, as neither), so
+the judgement does not wait for the bias it is there to find.
 """
 from __future__ import annotations
 
@@ -29,10 +33,11 @@ from .model import GRAVITY_MPS2, PayloadModel
 class EstimatorGains(NamedTuple):
     angle_per_s: float  # kq
     bias_per_s2: float  # kb
-    accel_bias_per_s: float = 0.5  # ka: accelerometer-bias learning rate while the pendulum is still
-    still_rate_radps: float = 0.005  # "still": |qd4| (averaged over ~0.2 s against gyro noise) below this ...
+    accel_bias_per_s: float = 2.0  # ka: accelerometer-bias (and hanging-angle) learning rate while still (1/s)
+    still_rate_radps: float = 0.002  # "still": the gyro's 0.2 s average within this of its 1 s average ...
     still_accel_mps2: float = 0.01  # ... and |a_P1| below this ...
-    still_for_s: float = 0.5  # ... without a break for this long (a swing of > 0.07 deg never is)
+    still_for_s: float = 0.5  # ... without a break for this long (a swing of > 0.04 deg never is)
+    gyro_bias_still_per_s: float = 2.0  # kg: gyro-bias learning rate while still (the gyro reads only its bias)
 
 
 class PendulumEstimate(NamedTuple):
@@ -42,7 +47,8 @@ class PendulumEstimate(NamedTuple):
     started: bool
     accel_bias_mps2: float = 0.0  # tangential accelerometer bias learnt while still
     still_s: float = 0.0  # how long the pendulum has been still
-    rate_average_radps: float = 0.0  # qd4 through a 0.2 s first-order average
+    rate_average_radps: float = 0.0  # the raw gyro through a 0.2 s first-order average
+    gyro_slow_radps: float = 0.0  # the raw gyro through a 1 s first-order average
 
 
 ESTIMATE_UNSTARTED = PendulumEstimate(0.0, 0.0, 0.0, False)
@@ -69,7 +75,7 @@ def estimate_step(
     if not est.started:
         q4 = atan2(f_tangential_mps2 / k, f_radial_mps2)
         # Every field given (numba types a NamedTuple by the fields passed); rate: bias not yet known.
-        return PendulumEstimate(q4, gyro_radps, 0.0, True, 0.0, 0.0, 0.0)
+        return PendulumEstimate(q4, gyro_radps, 0.0, True, 0.0, 0.0, gyro_radps, gyro_radps)
     rate = gyro_radps - est.gyro_bias_radps
     # Trapezoid: the newest sample alone would leave the angle half a sample behind the swing.
     q4 = est.q4_rad + 0.5 * (rate + est.rate_radps) * dt_s
@@ -80,21 +86,26 @@ def estimate_step(
     qdd4 = -(payload.damping_Nms * rate + mlc * (g_eff * s + a1 * c + a2 * s)) / jp
     predicted = a1 * c + a2 * s + imu_distance_m * qdd4 + g_eff * s
     accel_bias = est.accel_bias_mps2
-    rate_avg = est.rate_average_radps + dt_s / (0.2 + dt_s) * (rate - est.rate_average_radps)
-    quiet = abs(rate_avg) < gains.still_rate_radps and abs(a1) < gains.still_accel_mps2
+    gyro_bias = est.gyro_bias_radps
+    rate_avg = est.rate_average_radps + dt_s / (0.2 + dt_s) * (gyro_radps - est.rate_average_radps)
+    gyro_slow = est.gyro_slow_radps + dt_s / (1.0 + dt_s) * (gyro_radps - est.gyro_slow_radps)
+    quiet = abs(rate_avg - gyro_slow) < gains.still_rate_radps and abs(a1) < gains.still_accel_mps2
     still = est.still_s + dt_s if quiet else 0.0
     if still >= gains.still_for_s:
         accel_bias += gains.accel_bias_per_s * dt_s * (f_tangential_mps2 - k * a1 - accel_bias)
+        gyro_bias += gains.gyro_bias_still_per_s * dt_s * (gyro_radps - gyro_bias)
+        q4 += gains.accel_bias_per_s * dt_s * (-atan2(a1, g_eff) - q4)
     h = k * g_eff * c
     if abs(h) < 1e-3:  # near horizontal the tangential force says nothing of the angle
-        return PendulumEstimate(q4, rate, est.gyro_bias_radps, True, accel_bias, still, rate_avg)
+        return PendulumEstimate(q4, rate, gyro_bias, True, accel_bias, still, rate_avg, gyro_slow)
     correction = (f_tangential_mps2 - accel_bias - predicted) / h
     return PendulumEstimate(
         q4 + gains.angle_per_s * dt_s * correction,
         rate,
-        est.gyro_bias_radps - gains.bias_per_s2 * dt_s * correction,
+        gyro_bias - gains.bias_per_s2 * dt_s * correction,
         True,
         accel_bias,
         still,
         rate_avg,
+        gyro_slow,
     )

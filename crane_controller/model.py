@@ -51,6 +51,8 @@ class HydraulicModel:
     valve_nominal_drop_Pa: float  # Delta p_N per metering edge
     piston_area_m2: tuple[float, float, float]  # A_i in eq. 16
     min_drop_Pa: float = 5.0e5  # feed-forward floor: eq. 19 divides by sqrt(|dp|)
+    spool_natural_freq_hz: float = 15.0  # the servo valves' 2nd-order spool lag (datasheet figures)
+    spool_damping: float = 0.7
 
 
 @dataclass(frozen=True)

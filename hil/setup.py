@@ -72,6 +72,8 @@ def nominal_model(rig: Rig) -> NominalModel:
             valve_nominal_flow_m3ps=(rig.valves.nominal_flow_m3ps,) * 3,
             valve_nominal_drop_Pa=rig.valves.nominal_drop_Pa,
             piston_area_m2=rig.cylinders.piston_area_m2,
+            spool_natural_freq_hz=rig.valves.spool_natural_freq_hz,
+            spool_damping=rig.valves.spool_damping,
         ),
         imu_distance_m=rig.sensors.imu_distance_m,
         encoder_counts_per_rev=rig.sensors.encoder_counts_per_rev,
@@ -94,8 +96,11 @@ def controller_params(sc: Scenario, rig: Rig) -> ControllerParams:
         paper_lqr_r=c.paper_lqr_r,
         lqr4_q=c.lqr4_q,
         lqr4_r=c.lqr4_r,
-        estimator=EstimatorGains(c.estimator_angle_gain, c.estimator_bias_gain),
+        estimator=EstimatorGains(c.estimator_angle_gain, c.estimator_bias_gain,
+                                 accel_bias_per_s=c.estimator_accel_bias_per_s,
+                                 gyro_bias_still_per_s=c.estimator_gyro_bias_still_per_s),
         swing_free_ramp=c.swing_free_ramp,
+        swing_free_lag_compensation=c.swing_free_lag_compensation,
         path_lead_s=c.path_lead_s,
     )
 

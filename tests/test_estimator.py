@@ -61,7 +61,8 @@ def test_first_call_starts_from_the_static_reading():
     k = 1.0 - PAYLOAD.mass_kg * PAYLOAD.com_distance_m * R / PAYLOAD.inertia_pivot_kgm2
     f_t, f_r = 1.7, 9.3
     est = estimate_step(PAYLOAD, R, GAINS, ESTIMATE_UNSTARTED, 0.25, f_t, f_r, (0.0, 0.0), 0.0, DT)
-    assert est == PendulumEstimate(pytest.approx(math.atan2(f_t / k, f_r)), 0.25, 0.0, True)
+    # the gyro's averages (the stillness judgement) start from its first reading
+    assert est == PendulumEstimate(pytest.approx(math.atan2(f_t / k, f_r)), 0.25, 0.0, True, 0.0, 0.0, 0.25, 0.25)
     # released from rest at q0: f_t = r qdd4 + g sin q0 = k g sin q0, f_r = g cos q0 -> exactly q0
     f_t0 = R * qdd4(q0, 0.0) + G * math.sin(q0)
     est = estimate_step(PAYLOAD, R, GAINS, ESTIMATE_UNSTARTED, 0.0, f_t0, G * math.cos(q0), (0.0, 0.0), 0.0, DT)
@@ -144,3 +145,50 @@ def test_no_bias_is_learnt_from_a_swinging_pendulum():
     for i in range(len(t)):
         est = estimate_step(PAYLOAD, R, gains, est, w[i], f_t[i], f_r[i], (0.0, 0.0), 0.0, DT)
     assert est.accel_bias_mps2 == 0.0 and est.still_s == 0.0
+
+
+def hanging_still(accel_bias: float, gyro_bias: float, seconds: float, seed: int = 5):
+    """The observer on a pendulum hanging still, with the reference rig's noise and the given biases."""
+    gains = ControllerParams(model=MODEL).estimator
+    est = ESTIMATE_UNSTARTED
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(int(seconds / DT)):
+        est = estimate_step(PAYLOAD, R, gains, est, gyro_bias + 0.002 * rng.standard_normal(),
+                            accel_bias + 0.02 * rng.standard_normal(), GRAVITY_MPS2, (0.0, 0.0), 0.0, DT)
+        out.append(est)
+    return out
+
+
+@pytest.mark.parametrize("gyro_bias", [0.009, -0.006, 0.004])
+def test_a_still_pendulum_gives_away_both_biases_within_two_seconds(gyro_bias):
+    """Still is judged from the gyro's own variation, so a gyro bias above the stillness threshold (3 sigma
+    of the rig's 0.003 rad/s) does not hide it; the gyro then reads its bias and the angle is the hanging one.
+    (Scenario B gives the observer 2 s before its move: with only the slow innovation loop the gyro
+    bias was still ~90 % unknown then, and the angle it had picked up made the tool leave the line.)"""
+    out = hanging_still(0.015, gyro_bias, 2.0)
+    end = out[-1]
+    assert end.still_s > 1.0
+    assert end.gyro_bias_radps == pytest.approx(gyro_bias, abs=0.0005)
+    assert end.accel_bias_mps2 == pytest.approx(0.015, abs=0.004)
+    assert abs(math.degrees(end.q4_rad)) < 0.05  # the bias alone would read 0.11 deg, 0.009 rad/s unlearnt ~0.5 deg
+
+
+def test_stillness_is_not_the_gyro_bias_estimate():
+    """The judgement uses the raw gyro: a constant reading is still whatever its value."""
+    gains = ControllerParams(model=MODEL).estimator
+    est = ESTIMATE_UNSTARTED
+    for _ in range(200):
+        est = estimate_step(PAYLOAD, R, gains, est, 0.02, 0.0, G, (0.0, 0.0), 0.0, DT)
+    assert est.still_s > 0.9 and est.gyro_bias_radps > 0.01  # learning it: 0.02 rad/s is no swing
+
+
+@pytest.mark.parametrize("q0_deg", [0.2, 2.0])
+def test_a_swinging_pendulum_teaches_no_gyro_bias(q0_deg):
+    t, q, w, f_t, f_r = free_swing(q0_deg, 20.0)
+    gains = ControllerParams(model=MODEL).estimator
+    est = ESTIMATE_UNSTARTED
+    for i in range(len(t)):
+        est = estimate_step(PAYLOAD, R, gains, est, w[i], f_t[i], f_r[i], (0.0, 0.0), 0.0, DT)
+        assert est.still_s < gains.still_for_s
+    assert est.gyro_bias_radps == pytest.approx(0.0, abs=1e-4)

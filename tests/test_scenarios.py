@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+import crane_controller as cc
 from hil.config import ConfigError
 from hil.scenario import load_scenario, shipped_scenarios
 from hil.setup import build
@@ -63,6 +64,9 @@ BROKEN = [
     ('name = "x"\n[task\n', r"line 2"),
     ('duration_s = 3.0\n', r"name: missing required key"),
     ('name = "x"\n[plant]\nvalve_flow_scale = -1.0\n', r"plant\.valve_flow_scale: must be >= 0\.1"),
+    ('name = "x"\n[controller]\nestimator_accel_bias_per_s = -0.5\n', r"controller\.estimator_accel_bias_per_s: must be >= 0"),
+    ('name = "x"\n[controller]\nestimator_accel_bias_per_s = "fast"\n', r"controller\.estimator_accel_bias_per_s: expected a number"),
+    ('name = "x"\n[controller]\nestimator_gyro_bias_still_per_s = 500.0\n', r"estimator_gyro_bias_still_per_s: must be <= 100"),
 ]
 
 
@@ -99,3 +103,12 @@ def test_overrides_name_the_set_flag():
 def test_unknown_scenario_lists_the_shipped_ones():
     with pytest.raises(ConfigError, match=r"not a shipped scenario.*paper-c"):
         load_scenario("paper-z")
+
+
+def test_the_estimators_still_learning_rates_reach_the_controller():
+    setup = build(load_scenario("paper-b", ["controller.estimator_accel_bias_per_s=0.7",
+                                            "controller.estimator_gyro_bias_still_per_s=1.5"]))
+    assert setup.controller.estimator.accel_bias_per_s == 0.7
+    assert setup.controller.estimator.gyro_bias_still_per_s == 1.5
+    default = build(load_scenario("paper-b")).controller
+    assert default.estimator == cc.ControllerParams(model=default.model).estimator  # scenario defaults = library's

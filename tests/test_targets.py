@@ -1,7 +1,7 @@
 """The issue's targets on the shipped scenarios, sensor noise on, default swing damping.
 
 These run whole scenarios (a few seconds in all): a regression guard for the control design.
-The one target the physics does not allow (B's swing reduction) is asserted at what is reached
+The one target not reached (B's swing reduction, 46-48 % of the 50 %) is asserted at what is reached
 and explained in docs/results.md.
 """
 from __future__ import annotations
@@ -28,7 +28,18 @@ def test_b_stays_on_the_line_and_residual_swing_dies(m):
     on, off = m["paper-b"], m["paper-b-off"]
     assert on["B_line_deviation_max_m"] <= 0.010
     assert on["B_residual_swing_deg"] < 0.5
-    # The issue asks for >= 50 %; we reach 47 %: the lean the move itself needs caps it (docs/results.md).
+    # The issue asks for >= 50 %; we reach 46-48 % on seeds 1-4: the lean the move itself needs, and the
+    # cylinders' friction at the ramps out of rest, cap it (docs/results.md).
+    assert on["B_swing_peak_during_move_deg"] <= 0.56 * off["B_swing_peak_during_move_deg"]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_b_stays_on_the_line_on_every_noise_seed(seed):
+    """Seed 1 left the line by 10.2 mm when the observer learnt the IMU's biases only slowly before the move."""
+    on = simulate(load_scenario("paper-b", [f"seed={seed}"]), None).metrics
+    off = simulate(load_scenario("paper-b-off", [f"seed={seed}"]), None).metrics
+    assert on["B_line_deviation_max_m"] <= 0.010
+    assert on["B_residual_swing_deg"] < 0.5
     assert on["B_swing_peak_during_move_deg"] <= 0.56 * off["B_swing_peak_during_move_deg"]
 
 

@@ -1,15 +1,24 @@
 """Tool-point references: minimum jerk, and the swing-free move planned for the payload."""
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
-from crane_controller.trajectory import MinimumJerkMove, hold, swing_free
+from crane_controller.trajectory import (CORRECTION_DT_S, MinimumJerkMove, TrackingLoop, correction_tail_s, hold,
+                                         swing_free)
 
 MOVE = MinimumJerkMove((1.0, 1.0), (1.4, 0.7), 2.0, 5.0)
 LENGTH = 0.505  # J_P / (m Lc) of the reference payload
+LOOP = TrackingLoop(15.0, 0.7, 0.0025, 0.03, 8.0, 10.0)  # the reference rig's valves, the default gains
+
+
+@functools.cache
+def corrected_move():
+    return swing_free(MOVE, LENGTH, 0.055, loop=LOOP)
 
 
 def test_minimum_jerk_endpoints_and_peak_acceleration():
@@ -38,10 +47,27 @@ def test_the_tool_path_is_the_flat_output_relation():
     """x_P1 = y + (l / g) y'' and the planned lean is -y''/g: the payload's lean follows from the path."""
     mv = swing_free(MOVE, LENGTH, 0.055)
     for t in (2.3, 3.1, 4.5, 6.2):
-        y, yd, ydd, yddd, _ = mv._y(t)
+        y, yd, ydd, yddd, _, _ = mv._y(t)
         assert mv.at(t).position_m[0] == pytest.approx(y + LENGTH / 9.81 * ydd)
         assert mv.lean(t) == pytest.approx((-ydd / 9.81, -yddd / 9.81))
-        assert mv.at(t).position_m[1] == MOVE.at(t).position_m[1]  # x2 stays minimum jerk
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(1.5, 7.5))
+def test_the_planned_tool_stays_on_the_line(t):
+    """x2 follows x1 along the line, so the plan itself never leaves it (only tracking can)."""
+    mv = corrected_move()
+    (x1, x2), (v1, v2), (a1, a2), _ = mv.planned(t)
+    normal = np.array([0.6, 0.8])  # unit normal of (0.4, -0.3)
+    assert abs((np.array([x1, x2]) - np.array([1.0, 1.0])) @ normal) < 1e-12
+    assert abs(np.array([v1, v2]) @ normal) < 1e-12 and abs(np.array([a1, a2]) @ normal) < 1e-12
+    ref = mv.at(t)  # the corrected velocity reference is along the line too
+    assert abs(np.array(ref.velocity_mps) @ normal) < 1e-12
+
+
+def test_a_vertical_line_is_not_planned_for_the_payload():
+    with pytest.raises(ValueError, match="x1 travel"):
+        swing_free(MinimumJerkMove((1.0, 1.0), (1.0, 0.7), 2.0, 5.0), LENGTH, 0.06)
 
 
 @settings(max_examples=30)
@@ -58,3 +84,70 @@ def test_swing_free_reference_is_smooth(t):
 def test_ramp_out_of_range_is_refused():
     with pytest.raises(ValueError, match="ramp"):
         swing_free(MOVE, LENGTH, 0.4)
+
+
+def loop_response(loop: TrackingLoop, t: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+                  accel: np.ndarray) -> np.ndarray:
+    """The tool position the nominal loop gives for a reference (position, velocity, accel), from rest.
+
+    Per axis, as controller.step_on runs it: the command xd_c = v_r + lead a_r + kp (x_r - x) (kp = 8,
+    the tool-point gain), its integral the joint reference q_r, the valve command
+    v_cmd = xd_c + Kp (q_r - x) + Ki int(q_r - x), and the tool's velocity the command through the
+    spools' 2nd-order lag and the half-period hold (a 1st-order lag of that delay here). Integrated
+    with scipy's LSODA, independently of the planner's polynomial algebra.
+    """
+    from scipy.integrate import solve_ivp
+
+    w = 2.0 * np.pi * loop.spool_natural_freq_hz
+    z, d, kp = loop.spool_damping, loop.hold_delay_s, 8.0
+
+    def rhs(ti, s):
+        x, qr, ie, sp, spd, h = s
+        xr, vr, ar = (np.interp(ti, t, c) for c in (position, velocity, accel))
+        xd_c = vr + loop.path_lead_s * ar + kp * (xr - x)
+        cmd = xd_c + loop.pid_kp_per_s * (qr - x) + loop.pid_ki_per_s2 * ie
+        return [sp, xd_c, qr - x, spd, w * w * (h - sp) - 2.0 * z * w * spd, (cmd - h) / d]
+
+    x0 = position[0]
+    sol = solve_ivp(rhs, (t[0], t[-1]), [x0, x0, 0.0, 0.0, 0.0, 0.0], t_eval=t, method="LSODA", rtol=1e-9,
+                    atol=1e-12, max_step=5e-4)
+    return sol.y[0]
+
+
+@pytest.mark.parametrize("ramp", [0.03, 0.06])
+def test_the_corrected_reference_through_the_nominal_loop_reproduces_the_plan(ramp):
+    """The planner's velocity correction is the loop's inverse: through the loop model the tool follows
+    the plan (its quick moves at each ramp included) to a few micrometres, where the plain reference
+    misses by a millimetre (the lead and the PID lift the 3-10 Hz band up to 2x)."""
+    t = np.arange(1.9, 8.0, 0.0005)
+    corrected, plain = swing_free(MOVE, LENGTH, ramp, loop=LOOP), swing_free(MOVE, LENGTH, ramp)
+    plan = np.array([corrected.planned(x)[0][0] for x in t])
+    errors = {}
+    for name, mv in (("corrected", corrected), ("plain", plain)):
+        refs = [mv.at(x) for x in t]
+        pos, vel, acc = (np.array([getattr(r, f)[0] for r in refs]) for f in ("position_m", "velocity_mps", "accel_mps2"))
+        errors[name] = np.max(np.abs(loop_response(LOOP, t, pos, vel, acc) - plan))
+    assert errors["corrected"] < 0.02e-3 if ramp > 0.05 else errors["corrected"] < 0.05e-3
+    assert errors["plain"] > 10.0 * errors["corrected"]
+
+
+@settings(max_examples=8, deadline=None, phases=(Phase.explicit, Phase.generate))
+@given(st.floats(8.0, 30.0), st.floats(0.3, 1.0), st.floats(0.0, 0.05), st.floats(4.0, 20.0), st.floats(2.0, 30.0))
+def test_the_correction_inverts_any_such_loop_and_dies_out_after_the_move(freq_hz, damping, lead_s, kp, ki):
+    """Property: for any spool lag, lead and PID gains the corrected reference brings the modelled tool
+    onto the plan, and the correction's tail (the PID's slow mode) has died out where the table ends."""
+    loop = TrackingLoop(freq_hz, damping, 0.0025, lead_s, kp, ki)
+    mv = swing_free(MOVE, LENGTH, 0.06, loop=loop)
+    t = np.arange(1.9, 8.0, 0.001)
+    refs = [mv.at(x) for x in t]
+    pos, vel, acc = (np.array([getattr(r, f)[0] for r in refs]) for f in ("position_m", "velocity_mps", "accel_mps2"))
+    plan = np.array([mv.planned(x)[0][0] for x in t])
+    assert np.max(np.abs(loop_response(loop, t, pos, vel, acc) - plan)) < 0.05e-3
+    assert max(abs(v) for v in mv.correction[-int(0.5 / CORRECTION_DT_S):]) < 1e-6  # m/s, the last 0.5 s
+    assert mv.at(MOVE.start_s + MOVE.duration_s + correction_tail_s(loop) + 0.01).velocity_mps == (0.0, 0.0)
+
+
+def test_without_a_loop_the_velocity_reference_is_the_plans():
+    mv = swing_free(MOVE, LENGTH, 0.06)
+    for t in (2.1, 4.5, 6.9):
+        assert mv.at(t).velocity_mps == mv.planned(t)[1]
