@@ -20,6 +20,7 @@ from /proc along the run.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import statistics
 import sys
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import hil.run_session as rs
-from benchmarks.proc import rss_kib
+from benchmarks.proc import children_of, cpu_s, rss_kib
 from benchmarks.zenoh_floor import cores, measure_floor
 
 FLOOR_FOR_LINK = {"router": "router", "peer": "peer", "mesh": "peer"}  # the floor of the loop's hop
@@ -39,12 +40,17 @@ SCENARIO = "paper-c"
 
 
 class SessionProbe:
-    """Captures the runner's lines (progress, pids) with this process's clock; samples the recorder's RSS."""
+    """Captures the runner's lines (progress, pids) with this process's clock; samples the recorder's RSS,
+    and every process's CPU time when the run starts and ends (`cpu_per_tick_us`)."""
 
     def __init__(self, rss_period_s: float = 5.0):
         self.progress: list[tuple[float, float]] = []  # (monotonic s, session t s)
         self.rss_kib: list[tuple[float, int]] = []  # (monotonic s, VmRSS KiB)
         self.recorder_pid: int | None = None
+        self.pids: dict[str, int] = {}  # process name -> pid (the services, the router)
+        self.rss_all: dict[str, list[int]] = {}  # process name -> VmRSS KiB samples (growth per tick shows here)
+        self.cpu_start: dict[str, float] = {}
+        self.cpu_end: dict[str, float] = {}
         self._stop = threading.Event()
         self._period = rss_period_s
         self._sampler = threading.Thread(target=self._sample, daemon=True)
@@ -55,17 +61,47 @@ class SessionProbe:
         if m:
             self.progress.append((now, float(m.group(1))))
             return
+        m = re.match(r"started (\w+) pid=(\d+)", line)
+        if m:
+            self.pids[m.group(1)] = int(m.group(2))
+        if line.startswith("router "):
+            routers = [pid for pid, cmd in children_of(os.getpid()).items() if "hil.transport.router" in cmd]
+            if routers:
+                self.pids["router"] = routers[0]
+        if line.startswith("running "):  # the run starts now: every process's CPU so far
+            self.cpu_start = self._cpu()
+        elif line.startswith("finished:"):
+            self.cpu_end = self._cpu()
         m = re.match(r"started recorder pid=(\d+)", line)
         if m:
             self.recorder_pid = int(m.group(1))
             if not self._sampler.is_alive():
                 self._sampler.start()
 
+    def _cpu(self) -> dict[str, float]:
+        out = {name: cpu_s(pid) for name, pid in self.pids.items()}
+        out["runner"] = time.process_time()  # the runner is this process (its sampler thread included)
+        return {name: v for name, v in out.items() if v is not None}
+
+    def cpu_per_tick_us(self, ticks: int) -> dict[str, float]:
+        """CPU microseconds per tick of each process over the run (utime + stime, all threads)."""
+        if not ticks:
+            return {}
+        per = {name: (self.cpu_end[name] - self.cpu_start[name]) / ticks * 1e6
+               for name in self.cpu_end if name in self.cpu_start}
+        per["total"] = sum(per.values())
+        return per
+
     def _sample(self) -> None:
         while not self._stop.is_set():
             rss = rss_kib(self.recorder_pid) if self.recorder_pid else None
             if rss:  # None or 0 before the interpreter is up
                 self.rss_kib.append((time.monotonic(), rss))
+            if self.cpu_start and not self.cpu_end:  # while the run runs
+                for name, pid in list(self.pids.items()):
+                    kib = rss_kib(pid)
+                    if kib:
+                        self.rss_all.setdefault(name, []).append(kib)
             self._stop.wait(self._period)
 
     def close(self) -> None:
@@ -94,23 +130,39 @@ def run_once(duration_s: float, loop_link: str, out: Path, probe: SessionProbe |
         rs._say = previous
 
 
+CPU_ORDER = ("plant", "controller", "platform", "recorder", "router", "runner", "total")
+
+
+def format_cpu(per: dict[str, float]) -> str:
+    return "  ".join(f"{name} {per[name]:4.0f}" for name in CPU_ORDER if name in per)
+
+
 def speed(loop_links: list[str], duration_s: float, runs: int, floor_n: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for link in loop_links:
-            floors, ticks = [], []
+            floors, ticks, cpu = [], [], []
             for i in range(runs):
                 floors.append(measure_floor(FLOOR_FOR_LINK[link], floor_n, runs=1, warmup=300)["round_trips_per_s"])
-                outcome = run_once(duration_s, link, Path(tmp) / f"{link}-{i}.mcap")
+                probe = SessionProbe()
+                try:
+                    outcome = run_once(duration_s, link, Path(tmp) / f"{link}-{i}.mcap", probe)
+                finally:
+                    probe.close()
                 if not outcome.ok:
                     print(f"  {link}: run {i} FAILED: {outcome.failures}", flush=True)
                     continue
                 ticks.append(outcome.ticks_per_s)
+                cpu.append(probe.cpu_per_tick_us(outcome.ticks_done))
                 print(f"  {link} run {i}: {outcome.ticks_per_s:6.0f} ticks/s   floor ({FLOOR_FOR_LINK[link]}) "
                       f"{floors[-1]:6.0f} round trips/s   ratio {outcome.ticks_per_s / floors[-1]:.2f}", flush=True)
+                print(f"      CPU us/tick: {format_cpu(cpu[-1])}", flush=True)
             if ticks:
                 tk, fl = statistics.median(ticks), statistics.median(floors)
                 print(f"{link:>6} link: lockstep {tk:6.0f} ticks/s  floor {fl:6.0f} round trips/s  "
                       f"ratio {tk / fl:.2f} (target >= 0.70; medians of {len(ticks)} x {duration_s:g} s simulated)",
+                      flush=True)
+                names = [name for name in cpu[0] if all(name in c for c in cpu)]
+                print(f"        CPU us/tick (medians): {format_cpu({n: statistics.median(c[n] for c in cpu) for n in names})}",
                       flush=True)
 
 
@@ -154,6 +206,11 @@ def long_run(hours: float, loop_link: str, out: Path | None) -> None:
         tail = statistics.median(r for _m, r in by_minute[-5:])
         print(f"  drift: fitted line {100 * slope * span / median:+.1f} % of the median over the run; "
               f"median of the last 5 minutes / first 5: {tail / head:.3f}")
+    if probe.rss_all:
+        print("  RSS over the run (first / last sample, MiB): " + ", ".join(
+            f"{name} {v[0] / 1024:.0f} / {v[-1] / 1024:.0f}" for name, v in probe.rss_all.items()))
+    if probe.cpu_end:
+        print(f"  CPU us/tick over the whole run: {format_cpu(probe.cpu_per_tick_us(outcome.ticks_done))}")
     if probe.rss_kib:
         rss = [r for _w, r in probe.rss_kib]
         quarter = max(1, len(rss) // 4)

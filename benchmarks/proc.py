@@ -27,3 +27,21 @@ def cpu_s(pid: int) -> float | None:
         return None
     fields = stat[stat.rindex(")") + 2:].split()  # the command name may hold spaces: split after it
     return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S  # utime, stime (fields 14 and 15 of stat)
+
+
+def children_of(pid: int) -> dict[int, str]:
+    """The direct children of `pid`: {child pid: its command line}."""
+    found: dict[int, str] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                stat = f.read()
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmdline = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        if int(stat[stat.rindex(")") + 2:].split()[1]) == pid:  # field 4 of stat: ppid
+            found[int(entry)] = cmdline
+    return found

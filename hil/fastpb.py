@@ -100,3 +100,39 @@ def encoder(message_class: type[Message], **lengths: int) -> Callable[..., bytes
     fn = env["encode"]
     fn.__doc__ = f"{desc.full_name}: {', '.join(f.name for f in desc.fields)}"
     return fn
+
+
+def fixed_reader(message_class: type[Message], **lengths: int) -> Callable[[bytes], tuple | None]:
+    """A reader of the fixed block `encoder(message_class, **lengths)` writes first: every double of the
+    message (repeated ones flattened), in descriptor order, from one struct.unpack_from.
+
+    Returns None when `payload` does not start with that block (another writer, other lengths):
+    the caller then parses with the generated class. The other fields are not read here.
+    """
+    desc = message_class.DESCRIPTOR
+    tags_fmt, values_fmt = "<", "<"
+    tags: list[bytes] = []
+    for f in desc.fields:
+        if f.type != FD.TYPE_DOUBLE:
+            continue
+        if _repeated(f):
+            if f.name not in lengths:
+                raise EncoderShapeError(f"{desc.full_name}.{f.name}: give its length")
+            n = lengths[f.name]
+            tag = _tag(f.number, 2) + varint(8 * n)
+        else:
+            n, tag = 1, _tag(f.number, 1)
+        tags.append(tag)
+        tags_fmt += f"{len(tag)}s{8 * n}x"  # the tags, the values skipped ...
+        values_fmt += f"{len(tag)}x{n}d"  # ... and the values, the tags skipped
+    expected = tuple(tags)
+    tags_of, values_of = struct.Struct(tags_fmt), struct.Struct(values_fmt)
+    size, unpack_tags, unpack_values = values_of.size, tags_of.unpack_from, values_of.unpack_from
+
+    def read(payload: bytes) -> tuple | None:
+        if len(payload) < size or unpack_tags(payload) != expected:
+            return None
+        return unpack_values(payload)
+
+    read.__doc__ = f"the doubles of {desc.full_name}'s fixed block, or None"
+    return read

@@ -6,17 +6,21 @@ and publishes controller/command k (measurement_seq = k) and controller/status k
 measurement shows the adapter newly ARMED, the integrators are reset first (the adapter's
 arm "flag"). Lockstep: answers in the Zenoh callback that completes measurement k + platform k
 (no hand-off to the main thread, which only supervises the timeouts); real-time: uses the latest
-platform state.
+platform state, and the main thread rehearses the answer path just before each measurement is due
+(`Controller.rehearse`: the caches warm when it comes, docs/realtime.md).
 """
 from __future__ import annotations
 
+import logging
 import math
+import os
 import threading
 import time
 
 import crane_controller as cc
 from crane_controller.trajectory import MinimumJerkMove
 from hil import codec, events, workspace
+from hil.fastpb import fixed_reader
 from hil.lockstep import (PHASE_START, Interrupted, LockstepTimeout, Mailbox, TICK_STREAM, TickJoin, tick_time_s,
                           wait_for_start)
 from hil.messages.heave_hil_pb2 import PlantMeasurement, PlatformState, Setpoint, SetpointReply, Tick
@@ -26,6 +30,7 @@ from hil.transport import keys
 from services._shell import SeqTracker, Service, main_of
 
 NAME = "controller"
+log = logging.getLogger("services")
 
 
 def measurement_of(msg: PlantMeasurement) -> Measurement:
@@ -36,6 +41,20 @@ def measurement_of(msg: PlantMeasurement) -> Measurement:
         specific_force_mps2=tuple(msg.pendulum_specific_force), piston_pressure_Pa=tuple(msg.p_piston),
         leg_lengths_m=tuple(msg.platform_leg_length), mru_heave_m=math.nan,
     )
+
+
+# The doubles of a measurement as hil.codec lays them out (joint_angle 2, telescope, gyro, specific force 2,
+# p_piston 3, leg lengths 6): one struct read instead of five repeated-field copies (~2 against ~4 us).
+_measurement_doubles = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3,
+                                    platform_leg_length=6)
+
+
+def measurement_from(msg: PlantMeasurement, payload: bytes) -> Measurement:
+    """measurement_of(msg), read from the payload's fixed block when it has hil.codec's layout."""
+    d = _measurement_doubles(payload)
+    if d is None:  # another writer's layout (a fault's re-stamped payload, a foreign tool): the generic path
+        return measurement_of(msg)
+    return Measurement(msg.header.t, tuple(msg.encoder_counts), d[0:2], d[2], d[3], d[4:6], d[6:9], d[9:15], math.nan)
 
 
 class Controller:
@@ -54,6 +73,8 @@ class Controller:
         self.lock = threading.Lock()
         self.pending_move: tuple[tuple[float, float], float] | None = None  # (target, duration) from hil setpoint
         self.heave_range = workspace.heave_range(s.profile, s.scenario.duration_s)
+        self.last_receive_ns: int | None = None  # real-time: monotonic ns of the last measurement answered
+        self.last_inputs: tuple | None = None  # (measurement, platform, payload) of that answer, for rehearse()
 
     def on_setpoint(self, query) -> None:
         """`hil setpoint`: check the target against the workspace, then queue a minimum-jerk move."""
@@ -109,7 +130,25 @@ class Controller:
             start = self.state.move.at(t).position_m
             self.state = cc.set_move(self.state, MinimumJerkMove(start, target, t, duration))
 
-    def answer(self, meas: PlantMeasurement, plat: PlatformState) -> None:
+    def rehearse(self) -> None:
+        """The answer path without its effects: decode, inputs, step, encode of the last measurement, results
+        dropped. Run just before a measurement is due, it brings that code and its data back into the caches
+        that the other processes on the core evicted since (cold, the path costs several times its warm ~30 us).
+        cc.step is pure, so the session's state is untouched."""
+        if self.last_inputs is None:
+            return
+        meas, plat, payload = self.last_inputs
+        msg = PlantMeasurement.FromString(payload) if payload is not None else meas
+        t, k = msg.header.t, msg.header.seq
+        sensed = measurement_of(msg) if payload is None else measurement_from(msg, payload)
+        _, out = cc.step(self.design, self.state, controller_inputs(self.svc.setup, k, t, sensed, plat.heave_rate,
+                                                                      plat.heave_accel))
+        hdr = self.svc.header(t, self.seq)
+        codec.valve_command(hdr, out)
+        codec.controller_status(hdr, out, self.swing)
+
+    def answer(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None = None) -> None:
+        """Command k first (the adapter waits on it), then controller/status k."""
         if meas.arm_state == "ARMED" and self.last_arm != "ARMED":
             self.state = cc.reset_integrators(self.state)
         self.last_arm = meas.arm_state
@@ -123,8 +162,8 @@ class Controller:
                                    f"over {move.duration_s:.2f} s from t = {t:.3f} s")
         if self.pending_move is not None:
             self.take_setpoint(t)
-        inputs = controller_inputs(self.svc.setup, meas.header.seq, t, measurement_of(meas),
-                                   plat.heave_rate, plat.heave_accel)
+        sensed = measurement_of(meas) if payload is None else measurement_from(meas, payload)
+        inputs = controller_inputs(self.svc.setup, k, t, sensed, plat.heave_rate, plat.heave_accel)
         self.state, out = cc.step(self.design, self.state, inputs)
         hdr = self.svc.header(t, self.seq)
         self.cmd_pub.put(codec.valve_command(hdr, out))
@@ -145,11 +184,12 @@ def run(svc: Service) -> None:
 
     def on_measurement(r) -> None:
         msg = PlantMeasurement.FromString(r.payload)
-        svc.count("seq_gaps", gaps["measurement"].gaps(msg.header.boot, msg.header.seq))
+        header = msg.header
         if svc.time_mode == "real-time":
-            answer_now(msg)  # in the Zenoh callback: no thread hand-off on the control path
+            answer_now(msg, r.payload)  # in the Zenoh callback: no thread hand-off on the control path
         else:
-            inputs.put(("measurement", msg.header.seq), msg)
+            inputs.put(("measurement", header.seq), (msg, r.payload))
+        svc.count("seq_gaps", gaps["measurement"].gaps(header.boot, header.seq))  # bookkeeping after the answer
 
     def on_platform(r) -> None:
         msg = PlatformState.FromString(r.payload)
@@ -186,10 +226,10 @@ def lockstep_join(svc: Service, ctl: Controller) -> TickJoin:
     """Tick k = measurement k + platform k, answered in the Zenoh callback that completes it."""
 
     def on_ready(k: int, items: list) -> None:
-        meas, plat = items
+        (meas, payload), plat = items
         t0 = time.perf_counter()
         svc.now_s = meas.header.t
-        ctl.answer(meas, plat)
+        ctl.answer(meas, plat, payload)
         svc.record_loop(t0, time.perf_counter() - t0)
 
     join = TickJoin(lambda k: [("measurement", k), ("platform", k)], on_ready)
@@ -232,26 +272,70 @@ def real_time_answer(svc: Service, ctl: Controller, latest: dict):
     its period (the platform sends each a period ahead, else the newest one)."""
     lock = threading.Lock()
 
-    def answer(meas: PlantMeasurement) -> None:
+    def answer(meas: PlantMeasurement, payload: bytes | None = None) -> None:
         k = int(round(meas.header.t / svc.period_s))
         plat = latest.get(k) or latest.get("platform")
         if plat is None:
             svc.count("drops")
             return
         with lock:
+            received_ns = time.monotonic_ns()
             t0 = time.perf_counter()
             svc.now_s = meas.header.t
-            ctl.answer(meas, plat)
-            svc.record_loop(t0, time.perf_counter() - t0, svc.period_s)
-        for old in [i for i in list(latest) if isinstance(i, int) and i < k - 4]:
-            latest.pop(old, None)
+            ctl.answer(meas, plat, payload)
+            exec_s = time.perf_counter() - t0
+        svc.record_loop(t0, exec_s, svc.period_s)  # after the command: health never delays it
+        prune_platforms(latest, k)
+        ctl.last_inputs, ctl.last_receive_ns = (meas, plat, payload), received_ns
 
     return answer
 
 
+LATEST_KEEP = 4  # real-time: platform states kept behind the newest measurement's period
+
+
+def prune_platforms(latest: dict, k: int) -> None:
+    """Drop the platform states of periods before k - LATEST_KEEP (the newest stays under "platform").
+
+    The platform sends one state per period: the scan over the keys runs once every few periods, not
+    on each (the dict stays under 3 * LATEST_KEEP + 1 entries)."""
+    if len(latest) <= 3 * LATEST_KEEP:
+        return
+    for old in [i for i in list(latest) if isinstance(i, int) and i < k - LATEST_KEEP]:
+        latest.pop(old, None)
+
+
+# Real time: the answer path is rehearsed (Controller.rehearse) this long before the next measurement is
+# due (the last one's arrival + a period): early enough to be done before it comes, late enough that the
+# caches are still warm then. "HIL_REHEARSE_LEAD_US=0" switches it off (to measure what it brings).
+REHEARSE_LEAD_S = float(os.environ.get("HIL_REHEARSE_LEAD_US", "400")) * 1e-6
+
+
 def real_time(svc: Service, box: Mailbox, ctl: Controller, latest: dict) -> None:
-    """The answers happen in the measurement callback (real_time_answer); this thread only waits."""
-    svc.stop.wait()
+    """The answers happen in the measurement callback (real_time_answer); this thread rehearses them."""
+    if REHEARSE_LEAD_S <= 0:
+        svc.stop.wait()
+        return
+    period_ns = int(round(svc.period_s * 1e9))
+    lead_ns = int(REHEARSE_LEAD_S * 1e9)
+    rehearsed = None  # the arrival (monotonic ns) the last rehearsal came after
+    while not svc.stop.is_set():
+        last = ctl.last_receive_ns
+        if last is None or last == rehearsed:  # nothing new yet: look again in half a period
+            if svc.stop.wait(svc.period_s / 2):
+                return
+            continue
+        wait_s = (last + period_ns - lead_ns - time.monotonic_ns()) / 1e9
+        if wait_s > 0 and svc.stop.wait(wait_s):
+            return
+        if ctl.last_receive_ns == last and wait_s > -lead_ns / 2e9:  # not in yet, and not too late to help
+            try:
+                ctl.rehearse()
+            except Exception:  # a rehearsal is only an optimisation: never let it end the service
+                log.exception("controller: rehearsal failed; answering without it from now on")
+                svc.stop.wait()
+                return
+        rehearsed = last
 
 
 if __name__ == "__main__":

@@ -8,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hil import codec
-from hil.fastpb import EncoderShapeError, encoder, varint
+from hil.fastpb import EncoderShapeError, encoder, fixed_reader, varint
 from hil.messages import ControllerStatus, Header, PlantMeasurement, PlantState, PlatformState, ValveCommand
+from hil.plant.sensors import Measurement
 
 floats = st.floats(allow_nan=False, allow_infinity=False, width=64)
 text = st.text(max_size=20)
@@ -85,3 +86,26 @@ def test_a_wrong_shape_is_a_programming_error():
 def test_nan_is_carried_not_hidden():
     msg = ValveCommand.FromString(codec._valve_command(codec.header(0.0, 0, "", 0), (math.nan, 0.0, 0.0), 0))
     assert math.isnan(msg.u[0])
+
+
+@settings(max_examples=60)
+@given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text)
+def test_fixed_reader_gives_the_doubles_the_generated_class_reads(counts, angles, gyro, pressures, legs, arm):
+    m = Measurement(0.0, counts, angles, angles[0] * 2, gyro, (gyro, -gyro), pressures, legs, math.nan)
+    payload = codec.plant_measurement(codec.header(gyro, 7, "boot", 123), m, arm)
+    read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
+    msg = PlantMeasurement.FromString(payload)
+    expected = (*msg.joint_angle, msg.telescope_position, msg.pendulum_gyro_rate, *msg.pendulum_specific_force,
+                *msg.p_piston, *msg.platform_leg_length)
+    assert read(payload) == expected
+
+
+def test_fixed_reader_refuses_other_layouts():
+    read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
+    m = Measurement(0.0, (1, 2), (0.1, 0.2), 0.3, 0.4, (0.5, 0.6), (1.0, 2.0, 3.0), (1.0,) * 6, math.nan)
+    payload = codec.plant_measurement(codec.header(0.5, 3, "b", 9), m, "ARMED")
+    assert read(payload) is not None
+    assert read(PlantMeasurement.FromString(payload).SerializeToString()) is None  # upb's own field order
+    assert read(b"") is None and read(payload[:20]) is None
+    wrong = fixed_reader(PlantMeasurement, joint_angle=3, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
+    assert wrong(payload) is None  # another shape: refused, not misread

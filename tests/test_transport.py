@@ -429,3 +429,19 @@ def test_viz_tap_copies_every_nth_sample_only_while_a_viewer_listens(free_port):
         publisher.undeclare()
     assert tapped == [bytes([0]), bytes([4]), bytes([8])]  # the first put after joining, then every 4th
     assert everything and all(everything.count(p) == 1 for p in everything)  # `**` never takes a tap copy
+
+
+def test_received_reads_its_key_from_the_sample_only_when_asked():
+    class Sample:
+        reads = 0
+
+        @property
+        def key_expr(self):
+            Sample.reads += 1
+            return "hil/s/plant/measurement"
+
+    r = Received(None, b"x", 1, Sample())
+    assert Sample.reads == 0  # the control path never pays for the key
+    assert r.key == "hil/s/plant/measurement" and r.key == "hil/s/plant/measurement"
+    assert Sample.reads == 1
+    assert Received("a/b", b"", 0).key == "a/b"

@@ -50,13 +50,19 @@ class ClockSyncError(TimeoutError):
 class Received:
     """One sample as a subscriber callback sees it."""
 
-    __slots__ = ("key", "payload", "receive_time_ns", "_sample")
+    __slots__ = ("_key", "payload", "receive_time_ns", "_sample")
 
-    def __init__(self, key: str, payload: bytes, receive_time_ns: int, sample: zenoh.Sample | None = None):
-        self.key = key
+    def __init__(self, key: str | None, payload: bytes, receive_time_ns: int, sample: zenoh.Sample | None = None):
+        self._key = key  # None: read from the sample when asked (the control path rarely needs it)
         self.payload = payload
         self.receive_time_ns = receive_time_ns  # this node's clock_ns() when the callback started (Unix ns)
         self._sample = sample
+
+    @property
+    def key(self) -> str:
+        if self._key is None:
+            self._key = str(self._sample.key_expr) if self._sample is not None else ""
+        return self._key
 
     @property
     def zenoh_time_ns(self) -> int | None:
@@ -260,12 +266,18 @@ class Node:
 
         handler = self._guard(on_sample)
         if direct:
-            guarded = handler
+            thread = _zenoh_thread
 
+            # One Python frame per sample on the control path (the guard inlined, the key read on demand).
             def on_sample_direct(sample: zenoh.Sample) -> None:
-                if not getattr(_zenoh_thread, "pinned", False):
+                received_ns = clock_ns()
+                if not getattr(thread, "pinned", False):
                     keep_thread_state()
-                guarded(sample)
+                try:
+                    callback(Received(None, sample.payload.to_bytes(), received_ns, sample))
+                except Exception:
+                    self.callback_errors += 1
+                    log.exception("%s/%s: callback %r failed", self.session_name, self.service, callback)
 
             handler = zenoh.handlers.Callback(on_sample_direct, indirect=False)
         if recover:
