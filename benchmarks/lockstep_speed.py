@@ -14,8 +14,9 @@ Runs alternate floor / session, so slow drift of a shared machine hits both alik
 --hours H runs one session of H hours of simulated time and prints the tick rate over its first
 and its last simulated minute (target: within 5 %), from the plant's progress reports (2 Hz,
 session time vs this process's clock), the drift (a line fitted through every minute's rate, and
-the last five minutes against the first five), and the recorder's resident memory (RSS) sampled
-from /proc along the run.
+the last five minutes against the first five), every process's CPU per tick over the first and the
+last five minutes (which process a drift comes from), and resident memory (RSS) sampled from /proc
+along the run.
 """
 from __future__ import annotations
 
@@ -51,6 +52,7 @@ class SessionProbe:
         self.rss_all: dict[str, list[int]] = {}  # process name -> VmRSS KiB samples (growth per tick shows here)
         self.cpu_start: dict[str, float] = {}
         self.cpu_end: dict[str, float] = {}
+        self.cpu_along: list[tuple[float, dict[str, float]]] = []  # (session t s, process -> CPU s), sampled
         self._stop = threading.Event()
         self._period = rss_period_s
         self._sampler = threading.Thread(target=self._sample, daemon=True)
@@ -102,10 +104,23 @@ class SessionProbe:
                     kib = rss_kib(pid)
                     if kib:
                         self.rss_all.setdefault(name, []).append(kib)
+                if self.progress:  # every process's CPU at this session time: which one slows, if the loop does
+                    self.cpu_along.append((self.progress[-1][1], self._cpu()))
             self._stop.wait(self._period)
 
     def close(self) -> None:
         self._stop.set()
+
+    def cpu_per_tick_over(self, t_from_s: float, t_to_s: float) -> dict[str, float]:
+        """CPU us per tick of each process over session time [t_from, t_to], from the samples inside it."""
+        inside = [(t, cpu) for t, cpu in self.cpu_along if t_from_s <= t <= t_to_s]
+        if len(inside) < 2 or inside[-1][0] <= inside[0][0]:
+            return {}
+        (t0, c0), (t1, c1) = inside[0], inside[-1]
+        ticks = (t1 - t0) / DT_S
+        per = {name: (c1[name] - c0[name]) / ticks * 1e6 for name in c1 if name in c0}
+        per["total"] = sum(per.values())
+        return per
 
     def rate_over(self, t_from_s: float, t_to_s: float) -> float:
         """Ticks/s over session time [t_from, t_to], from the progress reports nearest inside it."""
@@ -211,6 +226,11 @@ def long_run(hours: float, loop_link: str, out: Path | None) -> None:
             f"{name} {v[0] / 1024:.0f} / {v[-1] / 1024:.0f}" for name, v in probe.rss_all.items()))
     if probe.cpu_end:
         print(f"  CPU us/tick over the whole run: {format_cpu(probe.cpu_per_tick_us(outcome.ticks_done))}")
+    five = 5 * minute
+    head_cpu, tail_cpu = probe.cpu_per_tick_over(0.0, five), probe.cpu_per_tick_over(duration_s - five, duration_s)
+    if head_cpu and tail_cpu:  # a process whose CPU per tick grows is where a drift comes from
+        print(f"  CPU us/tick, first 5 simulated minutes: {format_cpu(head_cpu)}")
+        print(f"  CPU us/tick, last 5 simulated minutes:  {format_cpu(tail_cpu)}")
     if probe.rss_kib:
         rss = [r for _w, r in probe.rss_kib]
         quarter = max(1, len(rss) // 4)
