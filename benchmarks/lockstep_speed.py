@@ -96,8 +96,8 @@ class SessionProbe:
 
     def _sample(self) -> None:
         while not self._stop.is_set():
-            rss = rss_kib(self.recorder_pid) if self.recorder_pid else None
-            if rss:  # None or 0 before the interpreter is up
+            rss = rss_kib(self.recorder_pid) if self.recorder_pid and self.cpu_start else None
+            if rss:  # from the run's start: before it, the process may not even be an interpreter yet
                 self.rss_kib.append((time.monotonic(), rss))
             if self.cpu_start and not self.cpu_end:  # while the run runs
                 for name, pid in list(self.pids.items()):
