@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from . import actuator, kinematics, redundancy, swing
-from .cylinders import cylinder_arms
+from .cylinders import cylinder_arms, cylinder_extensions
 from .estimator import ESTIMATE_UNSTARTED, EstimatorGains, PendulumEstimate, estimate_step
 from .model import NominalModel
 from .trajectory import MinimumJerkMove, SwingFreeMove, ToolReference, TrackingLoop, hold, swing_free
@@ -37,8 +37,9 @@ class ControllerParams:
     accel_filter_s: float = 0.02  # low-pass on the command's derivative (~ the actuators' lag)
     max_spool: float = 1.0  # |u| beyond which the whole joint-velocity vector is scaled down
     path_lead_s: float = 0.03  # xd_ref += lead * (planned path + swing-damping acceleration): the actuators' lag
-    swing_free_ramp: float = 0.06  # moves planned for the payload (SwingFreeMove) with this ramp share; 0: off
+    swing_free_ramp: float = 0.03  # moves planned for the payload (SwingFreeMove) with this ramp share; 0: off
     swing_free_lag_compensation: bool = True  # their velocity reference inverts the nominal tracking loop
+    friction_compensation: bool = True  # valve feed-forward adds the oil the nominal friction pressure change needs
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,7 @@ class ControllerState(NamedTuple):
     tool_accel_estimate: tuple[float, float]  # planned tool acceleration, lagged like the actuators (local)
     last_q: tuple[float, float, float]  # measured joints of the previous step
     started: bool
+    friction_N: tuple[float, float, float] = (0.0, 0.0, 0.0)  # nominal friction at the last commanded velocities
 
 
 class ControllerOutput(NamedTuple):
@@ -117,6 +119,7 @@ def initial_state(target_global_m: tuple[float, float]) -> ControllerState:
         tool_accel_estimate=(0.0, 0.0),
         last_q=(0.0, 0.0, 0.0),
         started=False,
+        friction_N=(0.0, 0.0, 0.0),
     )
 
 
@@ -208,9 +211,24 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
     hyd = model.hydraulics
     ff = actuator.valve_feedforward
     pressure = inp.piston_pressure_Pa
-    u0 = ff(hyd, 0, arms[0] * (qd_ref[0] + correction[0]), pressure[0])
-    u1 = ff(hyd, 1, arms[1] * (qd_ref[1] + correction[1]), pressure[1])
-    u2 = ff(hyd, 2, arms[2] * (qd_ref[2] + correction[2]), pressure[2])
+    v0 = arms[0] * (qd_ref[0] + correction[0])
+    v1 = arms[1] * (qd_ref[1] + correction[1])
+    v2 = arms[2] * (qd_ref[2] + correction[2])
+    if p.friction_compensation:
+        # Oil for the chamber pressure the nominal friction adds as the commanded velocities change.
+        ext = cylinder_extensions(geom, q)
+        f = actuator.friction_force
+        friction = (f(hyd, 0, v0), f(hyd, 1, v1), f(hyd, 2, v2))
+        if state.started:
+            fc, last = actuator.friction_compression_velocity, state.friction_N
+            v0 += fc(hyd, 0, ext[0], friction[0] - last[0], dt)
+            v1 += fc(hyd, 1, ext[1], friction[1] - last[1], dt)
+            v2 += fc(hyd, 2, ext[2], friction[2] - last[2], dt)
+    else:
+        friction = (0.0, 0.0, 0.0)
+    u0 = ff(hyd, 0, v0, pressure[0])
+    u1 = ff(hyd, 1, v1, pressure[1])
+    u2 = ff(hyd, 2, v2, pressure[2])
     worst = max(abs(u0), abs(u1), abs(u2))
     # Scale the whole joint-velocity vector (u is linear in it) so the tool keeps its direction.
     scale = p.max_spool / worst if worst > p.max_spool else 1.0
@@ -232,7 +250,7 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
     acc = (prev[0] + alpha * (planned[0] - prev[0]), prev[1] + alpha * (planned[1] - prev[1])) if state.started \
         else planned
 
-    new_state = ControllerState(state.move, new_pid, sw, pend, acc, q, True)
+    new_state = ControllerState(state.move, new_pid, sw, pend, acc, q, True, friction)
     # Positional (keywords cost ~1 us on this path), in ControllerOutput's field order.
     out = ControllerOutput((u0, u1, u2), inp.measurement_seq, x_ref, xd_ref, qd_ref, sw.accel_mps2, sw.velocity_mps,
                            sw.offset_m, pend.q4_rad, pend.rate_radps, x, scale)

@@ -53,6 +53,13 @@ class HydraulicModel:
     min_drop_Pa: float = 5.0e5  # feed-forward floor: eq. 19 divides by sqrt(|dp|)
     spool_natural_freq_hz: float = 15.0  # the servo valves' 2nd-order spool lag (datasheet figures)
     spool_damping: float = 0.7
+    # Nominal cylinder friction, as the rig file describes it: F = Fc tanh(v / v_s) + Fv v (N, v in m/s).
+    # The friction feed-forward supplies the oil that compresses the piston chamber as this force changes.
+    bulk_modulus_Pa: float = 1.0e9  # oil with hoses
+    dead_volume_m3: tuple[float, float, float] = (0.0, 0.0, 0.0)  # piston side at zero extension
+    coulomb_friction_N: tuple[float, float, float] = (0.0, 0.0, 0.0)  # Fc (0: no friction feed-forward)
+    viscous_friction_Nspm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # Fv
+    friction_smoothing_mps: tuple[float, float, float] = (0.01, 0.01, 0.01)  # v_s of the tanh band
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ JITABLE = (
     kinematics.tool_point, kinematics.jacobian, kinematics.tool_velocity,
     redundancy.null_space_velocity, redundancy.joint_limit_gradient, redundancy._limit_gradient,
     redundancy.weighted_solve, actuator.pid_reset, actuator.pid_correction, actuator.valve_feedforward,
-    cylinders.cylinder_arms, cylinders.moment_arm,
+    actuator.friction_compression_velocity, actuator.friction_force, cylinders.cylinder_arms, cylinders.moment_arm,
+    cylinders.cylinder_extensions, cylinders.cylinder_length,
 )
 for _fn in JITABLE:
     register_jitable(_fn)

@@ -70,8 +70,9 @@ class ControllerSpec:
     estimator_accel_bias_per_s: float = field(default=2.0, metadata={"min": 0.0, "max": 100.0})
     estimator_gyro_bias_still_per_s: float = field(default=2.0, metadata={"min": 0.0, "max": 100.0})
     path_lead_s: float = field(default=0.03, metadata={"min": 0.0, "max": 0.1})  # xd_ref += lead * planned accel
-    swing_free_ramp: float = field(default=0.06, metadata={"min": 0.0, "max": 0.25})  # share of a move; 0: plain
+    swing_free_ramp: float = field(default=0.03, metadata={"min": 0.0, "max": 0.25})  # share of a move; 0: plain
     swing_free_lag_compensation: bool = True  # swing-free velocity reference inverts the nominal tracking loop
+    friction_compensation: bool = True  # valve feed-forward supplies the oil the nominal friction pressure change needs
 
 
 @dataclass(frozen=True)

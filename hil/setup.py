@@ -74,6 +74,11 @@ def nominal_model(rig: Rig) -> NominalModel:
             piston_area_m2=rig.cylinders.piston_area_m2,
             spool_natural_freq_hz=rig.valves.spool_natural_freq_hz,
             spool_damping=rig.valves.spool_damping,
+            bulk_modulus_Pa=rig.hydraulics.bulk_modulus_Pa,
+            dead_volume_m3=tuple(float(v) for v in rig.cylinders.dead_volume_m3),
+            coulomb_friction_N=tuple(float(v) for v in rig.cylinders.coulomb_friction_N),
+            viscous_friction_Nspm=tuple(float(v) for v in rig.cylinders.viscous_friction_Nspm),
+            friction_smoothing_mps=tuple(float(v) for v in rig.cylinders.friction_smoothing_mps),
         ),
         imu_distance_m=rig.sensors.imu_distance_m,
         encoder_counts_per_rev=rig.sensors.encoder_counts_per_rev,
@@ -101,6 +106,7 @@ def controller_params(sc: Scenario, rig: Rig) -> ControllerParams:
                                  gyro_bias_still_per_s=c.estimator_gyro_bias_still_per_s),
         swing_free_ramp=c.swing_free_ramp,
         swing_free_lag_compensation=c.swing_free_lag_compensation,
+        friction_compensation=c.friction_compensation,
         path_lead_s=c.path_lead_s,
     )
 

@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 
 from crane_controller.actuator import (
     JointPidGains,
+    friction_compression_velocity,
+    friction_force,
     nominal_flow,
     pid_correction,
     pid_reset,
@@ -187,3 +189,88 @@ def test_pid_integral_is_clamped():
     st0 = pid_reset((0.0, 0.0, 0.0))._replace(integral=(0.049, -0.049, 0.0))
     _, integral = pid_correction(GAINS, st0, (-1.0, 1.0, 0.0), 0.01)
     assert integral == pytest.approx((GAINS.integral_limit, -GAINS.integral_limit, 0.0))
+
+
+# --- friction feed-forward: the oil that compresses the chamber to the nominal friction pressure ---
+
+
+def test_nominal_model_carries_the_rigs_friction_figures():
+    rig = load_rig()
+    assert HYD.coulomb_friction_N == tuple(rig.cylinders.coulomb_friction_N)
+    assert HYD.viscous_friction_Nspm == tuple(rig.cylinders.viscous_friction_Nspm)
+    assert HYD.friction_smoothing_mps == tuple(rig.cylinders.friction_smoothing_mps)
+    assert HYD.dead_volume_m3 == tuple(rig.cylinders.dead_volume_m3)
+    assert HYD.bulk_modulus_Pa == rig.hydraulics.bulk_modulus_Pa
+
+
+@FAST
+@given(st.integers(0, 2), st.floats(-0.3, 0.3))
+def test_nominal_friction_is_the_plants_law_at_the_rigs_figures(i, v):
+    from hil.plant import dynamics as dyn
+    from hil.plant.model import PlantParams
+
+    p = PlantParams(load_rig(), 1.0, 1.0).packed()
+    plant = p[dyn.FC0 + i] * math.tanh(v / p[dyn.VS0 + i]) + p[dyn.FV0 + i] * v
+    assert friction_force(HYD, i, v) == pytest.approx(plant, rel=1e-12, abs=1e-9)
+
+
+@FAST
+@given(st.integers(0, 2), st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(0.0, 0.5))
+def test_compression_velocity_is_the_oil_for_the_friction_pressures_change(i, v_from, v_to, ext):
+    """A_p v_extra dt = (V / beta) dF / A_p: the chamber's compression by the nominal friction pressure's change."""
+    dt = 0.005
+    area = HYD.piston_area_m2[i]
+    volume = HYD.dead_volume_m3[i] + area * ext
+    change = friction_force(HYD, i, v_to) - friction_force(HYD, i, v_from)
+    oil = area * friction_compression_velocity(HYD, i, ext, change, dt) * dt
+    assert oil == pytest.approx(volume / HYD.bulk_modulus_Pa * change / area, rel=1e-12, abs=1e-21)
+    assert math.copysign(1.0, oil) == math.copysign(1.0, v_to - v_from) or oil == 0.0  # faster: more oil
+
+
+def _command_at(k: int, n: int, v_end: float) -> float:
+    """A smooth start from rest to v_end over n periods (septic smoothstep)."""
+    u = min(k / n, 1.0)
+    return v_end * u**4 * (35.0 - 84.0 * u + 70.0 * u * u - 20.0 * u**3)
+
+
+@pytest.mark.parametrize("i", [0, 1, 2])
+@pytest.mark.parametrize("v_end", [0.05, -0.03, 0.2])
+def test_a_cylinder_leaving_rest_gets_the_oil_its_friction_pressure_needs(i, v_end):
+    """Period by period, as the controller adds it: over a start from rest the extra oil is the chamber's
+    compression to F(v_end) / A_p, and at constant velocity after it the feed-forward adds nothing."""
+    ext, dt, n = 0.1, 0.005, 40  # a 0.2 s start
+    area = HYD.piston_area_m2[i]
+    oil, last = 0.0, friction_force(HYD, i, 0.0)
+    extra = []
+    for k in range(1, n + 20):
+        f = friction_force(HYD, i, _command_at(k, n, v_end))
+        extra.append(friction_compression_velocity(HYD, i, ext, f - last, dt))
+        oil += area * extra[-1] * dt
+        last = f
+    volume = HYD.dead_volume_m3[i] + area * ext
+    assert oil == pytest.approx(volume / HYD.bulk_modulus_Pa * friction_force(HYD, i, v_end) / area, rel=1e-9)
+    assert extra[-1] == 0.0
+    # Driven at v_end, the plant's piston pressure settles to load + F / A_p: the valve law at that pressure
+    # (what the controller measures) gives exactly the flow A_p v_end, with no friction term.
+    p = 80e5 + friction_force(HYD, i, v_end) / area
+    assert nominal_flow(HYD, i, valve_feedforward(HYD, i, v_end, p), p) == pytest.approx(area * v_end, rel=1e-12)
+
+
+@FAST
+@given(st.integers(0, 2), st.floats(-0.05, 0.05), st.floats(-1e-4, 1e-4))
+def test_compression_velocity_is_continuous_through_zero_velocity(i, v, dv):
+    """F is smooth through v = 0 (the tanh band): a small change of the command, reversal included, adds a
+    small term, bounded by V (Fc / v_s + Fv) |dv| / (beta A_p^2 dt). No jump, so no chatter."""
+    dt, ext = 0.005, 0.1
+    area = HYD.piston_area_m2[i]
+    change = friction_force(HYD, i, v + dv) - friction_force(HYD, i, v)
+    bound = ((HYD.dead_volume_m3[i] + area * ext) / (HYD.bulk_modulus_Pa * area * area * dt)
+             * (HYD.coulomb_friction_N[i] / HYD.friction_smoothing_mps[i] + HYD.viscous_friction_Nspm[i]))
+    assert abs(friction_compression_velocity(HYD, i, ext, change, dt)) <= bound * abs(dv) * (1.0 + 1e-6) + 1e-15
+    assert bound < 2.0  # near rest at most ~1.2-2x of a change of the commanded velocity (reference rig)
+
+
+def test_no_friction_in_the_model_means_no_feed_forward():
+    bare = dataclasses.replace(HYD, coulomb_friction_N=(0.0, 0.0, 0.0), viscous_friction_Nspm=(0.0, 0.0, 0.0))
+    assert all(friction_force(bare, i, 0.01) == 0.0 for i in range(3))
+    assert all(friction_compression_velocity(bare, i, 0.1, 0.0, 0.005) == 0.0 for i in range(3))

@@ -112,3 +112,14 @@ def test_the_estimators_still_learning_rates_reach_the_controller():
     assert setup.controller.estimator.gyro_bias_still_per_s == 1.5
     default = build(load_scenario("paper-b")).controller
     assert default.estimator == cc.ControllerParams(model=default.model).estimator  # scenario defaults = library's
+
+
+def test_friction_compensation_is_a_typed_key_on_by_default_in_b_off_too():
+    assert build(load_scenario("paper-b")).controller.friction_compensation is True
+    assert cc.ControllerParams(model=build(load_scenario("paper-b")).controller.model).friction_compensation is True
+    off = build(load_scenario("paper-b", ["controller.friction_compensation=false"])).controller
+    assert off.friction_compensation is False
+    # B's baseline differs from paper-b only in its swing damping
+    assert build(load_scenario("paper-b-off")).controller.friction_compensation is True
+    with pytest.raises(ConfigError):
+        load_scenario("paper-b", ["controller.friction_compensation=3"])
