@@ -95,10 +95,10 @@ class Recorder:
         self.out = out
         self.received = 0  # samples taken from Zenoh (cumulative)
         self.after_close = 0  # samples that came once the file was closed
+        self.closed = False
         self._status_seq = 0
         self._status_last = (time.monotonic(), 0)  # (when, received) of the previous status
-        for tp, cls in self.types.items():
-            self.mcap.add_channel(tp, cls)
+        self.channel_ids = {tp: self.mcap.add_channel(tp, cls) for tp, cls in self.types.items()}
         self.meta = session_metadata(resolved_config(svc.setup), svc.time_mode)
         self.meta["time_mode"] = svc.time_mode
         self.meta["recorder"] = "services.recorder"
@@ -125,7 +125,7 @@ class Recorder:
             return True
         if key.endswith("/health"):
             self.types[key] = Health
-            self.mcap.add_channel(key, Health)
+            self.channel_ids[key] = self.mcap.add_channel(key, Health)
             return True
         return False
 
@@ -133,7 +133,7 @@ class Recorder:
     def on_sample(self, r) -> None:
         key, payload = r.key, r.payload
         with self.lock:
-            if self.mcap.closed:  # after the session's end (a late health or status): not part of it
+            if self.closed:  # after the session's end (a late health or status): not part of it
                 self.after_close += 1
                 return
             self.received += 1
@@ -172,7 +172,7 @@ class Recorder:
 
     def _write(self, key: str, payload: bytes, receive_ns: int, publish_ns: int, seq: int, offset_ns: int) -> None:
         """Under self.lock: one message, publish time moved onto this recorder's clock."""
-        if not self.mcap.write(key, payload, receive_ns, max(0, publish_ns - offset_ns), seq):
+        if not self.mcap.write_trusted(self.channel_ids[key], payload, receive_ns, max(0, publish_ns - offset_ns), seq):
             self.svc.count("drops")
             return
         entry = self.progress.get(key)
@@ -298,6 +298,7 @@ class Recorder:
                 hosts.setdefault(c["host"], {}).setdefault("services", []).append(c["service"])
             final["hosts"] = json.dumps(hosts, sort_keys=True)
             self.mcap.add_metadata(METADATA_NAME, final)
+            self.closed = True
             return self.mcap.close()
 
 
@@ -347,9 +348,11 @@ def run(svc: Service) -> None:
         os.nice(LOCKSTEP_NICENESS)
     rec = Recorder(svc, out)
     node = svc.node
-    # direct: written from Zenoh's receiving thread (on_sample holds the recorder's lock): no hand-off per message
+    # Lockstep is CPU-bound: written from Zenoh's receiving thread (on_sample holds the recorder's lock), no
+    # hand-off per message. Real time is not: the hand-off lets Zenoh's receiving and our writing overlap on
+    # two cores (recorder_soak, alternated: 80-102k against 74-80k messages/s, the same CPU per message).
     node.subscribe(keys.session_prefix(svc.session) + "/**", rec.on_sample, recover=True, on_miss=rec.on_miss,
-                   direct=True)
+                   direct=svc.time_mode == "lockstep")
     node.queryable(node.key("progress"), rec.on_progress)
     live: set[str] = set()
     wake = threading.Event()

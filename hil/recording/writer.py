@@ -4,7 +4,8 @@ Loss bound on ``kill -9``: chunks are closed and the file object flushed to the 
 least every ``flush_interval_s`` of (injectable) clock time, so a torn file still holds
 every message written up to the last flush; :func:`hil.recording.recover.recover` turns
 it back into an indexed MCAP. The flush is checked on every ``write`` and by
-``maybe_flush()`` (call it from an idle loop, or pass ``background_flush=True``).
+``maybe_flush()`` (call it from an idle loop), or, with ``background_flush=True``, by a thread
+of its own only.
 
 Telemetry policy: ``write`` never raises on a bad payload, an unknown topic or an I/O
 error. It counts them in :attr:`McapRecorder.stats` and goes on (``strict=True`` raises
@@ -204,13 +205,24 @@ class McapRecorder:
                     raise
                 self._count_error("write_errors", f"{topic}: {type(exc).__name__}: {exc}")
                 return False
-            stats = self.stats
-            stats.messages_written += 1
-            stats.payload_bytes_written += len(payload)
-            now = self._clock()
-            if now - self._last_flush >= self._flush_interval_s:
-                self._safe_flush_locked()
-                self._last_flush = now
+            self._written_locked(len(payload))
+        return True
+
+    def write_trusted(self, channel_id: int, payload: bytes, log_time_ns: int, publish_time_ns: int,
+                      sequence: int) -> bool:
+        """write() for a trusted producer that holds the channel id (the recorder service, from Zenoh's bytes):
+        no topic lookup, type check or validation; a refusal is still counted, never raised."""
+        with self._lock:
+            if self._closed:
+                return self._reject_locked("write_errors", "write after close")
+            try:
+                self._writer.add_message(channel_id, log_time_ns, payload, publish_time_ns, sequence & _UINT32_MASK)
+            except Exception as exc:  # telemetry must not stop the caller's loop
+                if self._strict:
+                    raise
+                self._count_error("write_errors", f"channel {channel_id}: {type(exc).__name__}: {exc}")
+                return False
+            self._written_locked(len(payload))
         return True
 
     def write_frames(self, frames: list[tuple[int, bytes, int, int, int]], channel_ids: list[int]) -> int:
@@ -324,6 +336,17 @@ class McapRecorder:
         if self._fsync:
             os.fsync(self._stream.fileno())
         self.stats.flushes += 1
+
+    def _written_locked(self, payload_bytes: int) -> None:
+        """Count one message written; flush if it is time (with a flusher thread, that thread keeps the bound)."""
+        stats = self.stats
+        stats.messages_written += 1
+        stats.payload_bytes_written += payload_bytes
+        if self._flusher is None:
+            now = self._clock()
+            if now - self._last_flush >= self._flush_interval_s:
+                self._safe_flush_locked()
+                self._last_flush = now
 
     def _safe_flush_locked(self) -> None:
         try:
