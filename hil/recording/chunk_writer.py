@@ -68,7 +68,7 @@ class ChunkWriter:
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._channel_counts: dict[int, int] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        self._chunk_indexes = RecordBuilder()  # serialised as each chunk closes: ~200 B a chunk, not a ~1 kB object
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._message_count = 0
@@ -161,7 +161,10 @@ class ChunkWriter:
             attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
             chunk_count=self._chunk_count, message_start_time=self._start_ns, message_end_time=self._end_ns,
             channel_message_counts=dict(self._channel_counts))])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        start = summary.count
+        summary.write(self._chunk_indexes.end())
+        offsets.append(SummaryOffset(group_opcode=Opcode.CHUNK_INDEX, group_start=summary_start + start,
+                                     group_length=summary.count - start))
         group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         offset_start = summary_start + summary.count
@@ -207,11 +210,11 @@ class ChunkWriter:
             self._message_count += count
             self._index[cid] = array("Q")
         self._write(b"".join(parts))
-        self._chunk_indexes.append(ChunkIndex(
+        ChunkIndex(
             message_start_time=start_ns, message_end_time=end_ns, chunk_start_offset=chunk_start,
             chunk_length=chunk_length, message_index_offsets=index_offsets,
             message_index_length=self._position - index_start, compression=self._compression,
-            compressed_size=len(compressed), uncompressed_size=len(data)))
+            compressed_size=len(compressed), uncompressed_size=len(data)).write(self._chunk_indexes)
         if self._chunk_count == 0:
             self._start_ns, self._end_ns = start_ns, end_ns
         else:
