@@ -348,11 +348,9 @@ def run(svc: Service) -> None:
         os.nice(LOCKSTEP_NICENESS)
     rec = Recorder(svc, out)
     node = svc.node
-    # Lockstep is CPU-bound: written from Zenoh's receiving thread (on_sample holds the recorder's lock), no
-    # hand-off per message. Real time is not: the hand-off lets Zenoh's receiving and our writing overlap on
-    # two cores (recorder_soak, alternated: 80-102k against 74-80k messages/s, the same CPU per message).
+    # direct: written from Zenoh's receiving thread (on_sample holds the recorder's lock): no hand-off per message
     node.subscribe(keys.session_prefix(svc.session) + "/**", rec.on_sample, recover=True, on_miss=rec.on_miss,
-                   direct=svc.time_mode == "lockstep")
+                   direct=True)
     node.queryable(node.key("progress"), rec.on_progress)
     live: set[str] = set()
     wake = threading.Event()
