@@ -22,6 +22,7 @@ import time
 from typing import IO, Any, Callable, Mapping
 
 from google.protobuf.message import DecodeError, Message
+
 from hil.messages import file_descriptor_set, schema_name
 from hil.recording.chunk_writer import ChunkWriter
 
