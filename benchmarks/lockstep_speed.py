@@ -40,6 +40,15 @@ FLOOR_FOR_LINK = {"router": "router", "peer": "peer", "mesh": "peer"}  # the flo
 SCENARIO = "paper-c"
 
 
+def per_tick_us(cpu_from_s: dict[str, float], cpu_to_s: dict[str, float], ticks: float) -> dict[str, float]:
+    """Each process's CPU microseconds per tick between two readings, and their total."""
+    if not ticks:
+        return {}
+    per = {name: (cpu_to_s[name] - cpu_from_s[name]) / ticks * 1e6 for name in cpu_to_s if name in cpu_from_s}
+    per["total"] = sum(per.values())
+    return per
+
+
 class SessionProbe:
     """Captures the runner's lines (progress, pids) with this process's clock; samples the recorder's RSS,
     and every process's CPU time when the run starts and ends (`cpu_per_tick_us`)."""
@@ -87,12 +96,7 @@ class SessionProbe:
 
     def cpu_per_tick_us(self, ticks: int) -> dict[str, float]:
         """CPU microseconds per tick of each process over the run (utime + stime, all threads)."""
-        if not ticks:
-            return {}
-        per = {name: (self.cpu_end[name] - self.cpu_start[name]) / ticks * 1e6
-               for name in self.cpu_end if name in self.cpu_start}
-        per["total"] = sum(per.values())
-        return per
+        return per_tick_us(self.cpu_start, self.cpu_end, ticks)
 
     def _sample(self) -> None:
         while not self._stop.is_set():
@@ -117,10 +121,7 @@ class SessionProbe:
         if len(inside) < 2 or inside[-1][0] <= inside[0][0]:
             return {}
         (t0, c0), (t1, c1) = inside[0], inside[-1]
-        ticks = (t1 - t0) / DT_S
-        per = {name: (c1[name] - c0[name]) / ticks * 1e6 for name in c1 if name in c0}
-        per["total"] = sum(per.values())
-        return per
+        return per_tick_us(c0, c1, (t1 - t0) / DT_S)
 
     def rate_over(self, t_from_s: float, t_to_s: float) -> float:
         """Ticks/s over session time [t_from, t_to], from the progress reports nearest inside it."""

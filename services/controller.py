@@ -130,6 +130,12 @@ class Controller:
             start = self.state.move.at(t).position_m
             self.state = cc.set_move(self.state, MinimumJerkMove(start, target, t, duration))
 
+    def inputs_of(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None):
+        """The step's inputs for measurement `meas` (its doubles read from `payload` when given) and `plat`."""
+        sensed = measurement_of(meas) if payload is None else measurement_from(meas, payload)
+        return controller_inputs(self.svc.setup, meas.header.seq, meas.header.t, sensed, plat.heave_rate,
+                                 plat.heave_accel)
+
     def rehearse(self) -> None:
         """The answer path without its effects: decode, inputs, step, encode of the last measurement, results
         dropped. Run just before a measurement is due, it brings that code and its data back into the caches
@@ -139,11 +145,8 @@ class Controller:
             return
         meas, plat, payload = self.last_inputs
         msg = PlantMeasurement.FromString(payload) if payload is not None else meas
-        t, k = msg.header.t, msg.header.seq
-        sensed = measurement_of(msg) if payload is None else measurement_from(msg, payload)
-        _, out = cc.step(self.design, self.state, controller_inputs(self.svc.setup, k, t, sensed, plat.heave_rate,
-                                                                      plat.heave_accel))
-        hdr = self.svc.header(t, self.seq)
+        _, out = cc.step(self.design, self.state, self.inputs_of(msg, plat, payload))
+        hdr = self.svc.header(msg.header.t, self.seq)
         codec.valve_command(hdr, out)
         codec.controller_status(hdr, out, self.swing)
 
@@ -162,9 +165,7 @@ class Controller:
                                    f"over {move.duration_s:.2f} s from t = {t:.3f} s")
         if self.pending_move is not None:
             self.take_setpoint(t)
-        sensed = measurement_of(meas) if payload is None else measurement_from(meas, payload)
-        inputs = controller_inputs(self.svc.setup, k, t, sensed, plat.heave_rate, plat.heave_accel)
-        self.state, out = cc.step(self.design, self.state, inputs)
+        self.state, out = cc.step(self.design, self.state, self.inputs_of(meas, plat, payload))
         hdr = self.svc.header(t, self.seq)
         self.cmd_pub.put(codec.valve_command(hdr, out))
         self.status_pub.put(codec.controller_status(hdr, out, self.swing))

@@ -95,7 +95,6 @@ class Recorder:
         self.out = out
         self.received = 0  # samples taken from Zenoh (cumulative)
         self.after_close = 0  # samples that came once the file was closed
-        self.closed = False
         self._status_seq = 0
         self._status_last = (time.monotonic(), 0)  # (when, received) of the previous status
         self.channel_ids = {tp: self.mcap.add_channel(tp, cls) for tp, cls in self.types.items()}
@@ -133,11 +132,11 @@ class Recorder:
     def on_sample(self, r) -> None:
         key, payload = r.key, r.payload
         with self.lock:
-            if self.closed:  # after the session's end (a late health or status): not part of it
+            if self.mcap.closed:  # after the session's end (a late health or status): not part of it
                 self.after_close += 1
                 return
             self.received += 1
-            if key not in self.types and not self.channel_for(key):
+            if not self.channel_for(key):
                 self.svc.count("drops")
                 return
             if key == self.start_topic:
@@ -298,7 +297,6 @@ class Recorder:
                 hosts.setdefault(c["host"], {}).setdefault("services", []).append(c["service"])
             final["hosts"] = json.dumps(hosts, sort_keys=True)
             self.mcap.add_metadata(METADATA_NAME, final)
-            self.closed = True
             return self.mcap.close()
 
 

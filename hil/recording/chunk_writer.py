@@ -8,10 +8,12 @@ the open chunk (a bytearray) and indexed in a per-channel ``array('Q')``; everyt
 the footer) is serialised with mcap's own record classes, so the layout is the library's and
 files read back with the independent reader, indexed or streamed.
 
-Same file shape as mcap's Writer with its defaults: chunked, every index, schemas and
-channels written into the chunk they first appear in (a torn file still has them before its
-messages) and repeated in the summary, statistics, summary offsets, CRCs on chunks and the
-summary, no data-section CRC.
+Same file shape as mcap's Writer with its defaults (byte for byte, tests/test_chunk_writer.py):
+chunked, every index, schemas and channels written into the chunk they first appear in (a torn
+file still has them before its messages) and repeated in the summary, statistics, summary
+offsets, CRCs on chunks and the summary, no data-section CRC. One difference: a metadata or
+attachment record closes the open chunk first, so the file holds records in the order they were
+added (mcap's Writer puts them before the chunk still open).
 """
 
 from __future__ import annotations
@@ -147,8 +149,9 @@ class ChunkWriter:
         summary = RecordBuilder()
         offsets: list[SummaryOffset] = []
 
-        def group(opcode: Opcode, records) -> None:
+        def group(opcode: Opcode, records=(), serialised: bytes = b"") -> None:
             start = summary.count
+            summary.write(serialised)
             for record in records:
                 record.write(summary)
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
@@ -161,10 +164,7 @@ class ChunkWriter:
             attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
             chunk_count=self._chunk_count, message_start_time=self._start_ns, message_end_time=self._end_ns,
             channel_message_counts=dict(self._channel_counts))])
-        start = summary.count
-        summary.write(self._chunk_indexes.end())
-        offsets.append(SummaryOffset(group_opcode=Opcode.CHUNK_INDEX, group_start=summary_start + start,
-                                     group_length=summary.count - start))
+        group(Opcode.CHUNK_INDEX, serialised=self._chunk_indexes.end())
         group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         offset_start = summary_start + summary.count

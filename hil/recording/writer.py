@@ -194,37 +194,14 @@ class McapRecorder:
                     return self._reject_locked(
                         "rejected_payloads", f"{topic}: not a {schema_name(entry[1])}: {exc}"
                     )
-            if self._closed:
-                return self._reject_locked("write_errors", "write after close")
-            try:  # ChunkWriter checks every field before it appends a byte: a refusal leaves the chunk whole
-                self._writer.add_message(entry[0], log_time_ns, payload, publish_time_ns, int(sequence) & _UINT32_MASK)
-            except Exception as exc:  # telemetry must not stop the caller's loop
-                if not _is_uint64(log_time_ns) or not _is_uint64(publish_time_ns):
-                    return self._reject_locked(
-                        "rejected_times", f"{topic}: times must be uint64 ns, got {log_time_ns!r}, {publish_time_ns!r}")
-                if self._strict:
-                    raise
-                self._count_error("write_errors", f"{topic}: {type(exc).__name__}: {exc}")
-                return False
-            self._written_locked(len(payload))
-        return True
+            return self._append_locked(topic, entry[0], payload, log_time_ns, publish_time_ns, sequence)
 
     def write_trusted(self, channel_id: int, payload: bytes, log_time_ns: int, publish_time_ns: int,
                       sequence: int) -> bool:
         """write() for a trusted producer that holds the channel id (the recorder service, from Zenoh's bytes):
         no topic lookup, type check or validation; a refusal is still counted, never raised."""
         with self._lock:
-            if self._closed:
-                return self._reject_locked("write_errors", "write after close")
-            try:
-                self._writer.add_message(channel_id, log_time_ns, payload, publish_time_ns, sequence & _UINT32_MASK)
-            except Exception as exc:  # telemetry must not stop the caller's loop
-                if self._strict:
-                    raise
-                self._count_error("write_errors", f"channel {channel_id}: {type(exc).__name__}: {exc}")
-                return False
-            self._written_locked(len(payload))
-        return True
+            return self._append_locked(None, channel_id, payload, log_time_ns, publish_time_ns, sequence)
 
     def write_frames(self, frames: list[tuple[int, bytes, int, int, int]], channel_ids: list[int]) -> int:
         """Write a batch of (channel index, payload, log ns, publish ns, sequence) from a trusted
@@ -338,16 +315,31 @@ class McapRecorder:
             os.fsync(self._stream.fileno())
         self.stats.flushes += 1
 
-    def _written_locked(self, payload_bytes: int) -> None:
-        """Count one message written; flush if it is time (with a flusher thread, that thread keeps the bound)."""
+    def _append_locked(self, topic: str | None, channel_id: int, payload: bytes, log_time_ns: int,
+                       publish_time_ns: int, sequence: int) -> bool:
+        """One message into the chunk, counted; a refusal counted too, never raised (strict: raised)."""
+        if self._closed:
+            return self._reject_locked("write_errors", "write after close")
+        try:  # ChunkWriter checks every field before it appends a byte: a refusal leaves the chunk whole
+            self._writer.add_message(channel_id, log_time_ns, payload, publish_time_ns, int(sequence) & _UINT32_MASK)
+        except Exception as exc:  # telemetry must not stop the caller's loop
+            what = topic or f"channel {channel_id}"  # named only when refused: no string per message
+            if not _is_uint64(log_time_ns) or not _is_uint64(publish_time_ns):
+                return self._reject_locked(
+                    "rejected_times", f"{what}: times must be uint64 ns, got {log_time_ns!r}, {publish_time_ns!r}")
+            if self._strict:
+                raise
+            self._count_error("write_errors", f"{what}: {type(exc).__name__}: {exc}")
+            return False
         stats = self.stats
         stats.messages_written += 1
-        stats.payload_bytes_written += payload_bytes
-        if self._flusher is None:
+        stats.payload_bytes_written += len(payload)
+        if self._flusher is None:  # else the flusher thread keeps the bound (no clock read per message)
             now = self._clock()
             if now - self._last_flush >= self._flush_interval_s:
                 self._safe_flush_locked()
                 self._last_flush = now
+        return True
 
     def _safe_flush_locked(self) -> None:
         try:
