@@ -17,7 +17,8 @@ measurement, so none is written with a guessed offset.
 
 Loss (same doc): the subscriber recovers what a link cut kept from it from the publishers'
 caches (`hil.transport.recovery`); `SeqLedger` checks header.seq per stream, skips duplicates,
-and states what stayed missing as ``recorder/loss`` records and ``recording_loss`` events.
+asks the publisher's cache itself for a hole Zenoh's recovery left open (ASK_CACHE_AFTER_S), and
+states what stayed missing as ``recorder/loss`` records and ``recording_loss`` events.
 The ``hil.sync`` metadata record, written at close, holds the clock table and the loss summary.
 """
 from __future__ import annotations
@@ -53,6 +54,10 @@ CLOCK_TIMEOUT_S = 0.5
 PENDING_LIMIT_S = 3.0  # a sender that answers no clock query by then is written uncorrected
 PENDING_MAX = 200_000  # messages held for unmeasured senders, in all (beyond: written uncorrected)
 LOSS_GRACE_S = 5.0  # a seq hole not refilled this long after it opened is lost (recovery answers in ms)
+ASK_CACHE_AFTER_S = 1.0  # a hole Zenoh's recovery left this long: ask the publisher's cache, each clock round
+# Test hook: HIL_FAULT_RECORDER_SKIP="platform/state=100-104[,plant/measurement=300-300]": the recorder
+# takes those samples as lost the first time they arrive, as if Zenoh dropped them and its recovery gave up.
+SKIP_ENV = "HIL_FAULT_RECORDER_SKIP"
 
 
 def header_of(payload: bytes) -> Header:
@@ -111,6 +116,9 @@ class Recorder:
         self.clocks = ClockTable(int(svc.args.clock_alarm_ms * 1e6))
         self.clocks.reference(NAME, svc.node.host, svc.boot)
         self.ledger = SeqLedger()
+        self.sources: dict[tuple[str, str], tuple[str, int, int]] = {}  # (key, boot) -> zid, eid, sn - seq
+        self.skip = skipped_samples(s, os.environ.get(SKIP_ENV))  # (key, seq) to take as lost once
+        self.cache_asks = 0
         self.pending: dict[str, tuple[float, list[Frame]]] = {}  # boot -> (first held at, monotonic s; frames)
         self.pending_count = 0
         self.uncorrected: dict[str, int] = {}  # boot -> messages written with no measured offset
@@ -151,8 +159,16 @@ class Recorder:
                 self._write(key, payload, r.receive_time_ns, r.receive_time_ns, 0, 0)
                 return
             boot, seq = header.boot, header.seq  # each upb field read builds an object: read once
-            if self.ledger.arrive(key, boot, seq, header.t, time.monotonic()) is Arrival.DUPLICATE:
+            if self.skip and (key, seq) in self.skip:
+                self.skip.discard((key, seq))
+                return
+            arrival = self.ledger.arrive(key, boot, seq, header.t, time.monotonic())
+            if arrival is Arrival.DUPLICATE:
                 return  # a recovery replayed what the file already has
+            if arrival is Arrival.AHEAD:  # a hole below: remember where its samples can be asked for
+                source = r.cache_source
+                if source is not None:
+                    self.sources[(key, boot)] = (source.zid, source.eid, source.sn - seq)
             publish_ns = header.publish_time_ns or r.receive_time_ns
             offset = self.clocks.offset_ns(boot)
             if offset is None:
@@ -212,6 +228,18 @@ class Recorder:
         if gaps:
             self.svc.count("seq_gaps", sum(g.count for g in gaps))
         return gaps
+
+    def cache_asks_due(self, now_s: float) -> list[tuple[str, str, int, int, int]]:
+        """(key, zid, eid, first sn, last sn) of every hole open ASK_CACHE_AFTER_S, whose publisher is known."""
+        with self.lock:
+            asks = []
+            for gap in self.ledger.gaps(older_than_s=ASK_CACHE_AFTER_S, now_s=now_s):
+                source = self.sources.get((gap.topic, gap.boot))
+                if source is not None:
+                    zid, eid, sn_minus_seq = source
+                    asks.append((gap.topic, zid, eid, gap.first_seq + sn_minus_seq, gap.last_seq + sn_minus_seq))
+            self.cache_asks += len(asks)
+        return asks
 
     def diagnostic(self, result: RoundResult) -> bytes:
         sender, est = result.sender, result.sender.estimate
@@ -280,7 +308,7 @@ class Recorder:
             self.lost.extend(final_gaps)
             clocks = self.clocks.summary()
             loss = {"lost_samples": sum(g.count for g in self.lost), "duplicates_skipped": self.ledger.duplicates,
-                    "zenoh_reported_misses": self.zenoh_misses,
+                    "zenoh_reported_misses": self.zenoh_misses, "cache_asks": self.cache_asks,
                     "gaps": [{"topic": g.topic, "boot": g.boot, "first_seq": g.first_seq, "last_seq": g.last_seq,
                               "count": g.count, "after_t": g.after_t_s, "before_t": g.before_t_s} for g in self.lost]}
             self.mcap.add_metadata(SYNC_METADATA, {
@@ -298,6 +326,19 @@ class Recorder:
             final["hosts"] = json.dumps(hosts, sort_keys=True)
             self.mcap.add_metadata(METADATA_NAME, final)
             return self.mcap.close()
+
+
+def skipped_samples(session: str, spec: str | None) -> set[tuple[str, int]]:
+    """The (key, header.seq) pairs SKIP_ENV's value names."""
+    out: set[tuple[str, int]] = set()
+    for item in filter(None, (spec or "").split(",")):
+        stream, _, seqs = item.partition("=")
+        first, _, last = seqs.partition("-")
+        try:
+            out.update((topic(session, stream.strip()), seq) for seq in range(int(first), int(last or first) + 1))
+        except ValueError:
+            raise SystemExit(f"{SKIP_ENV}: {item!r}: expected stream=first-last (header.seq)") from None
+    return out
 
 
 def clock_loop(svc: Service, rec: Recorder, live: set[str], wake: threading.Event) -> None:
@@ -325,9 +366,12 @@ def clock_loop(svc: Service, rec: Recorder, live: set[str], wake: threading.Even
                           f"{sender.service}@{sender.host}: clock offset {est.offset_ns / 1e6:+.3f} ms, uncertainty "
                           f"{est.uncertainty_ns / 1e6:.3f} ms {state} the {svc.args.clock_alarm_ms:g} ms threshold",
                           rec.session_time_s())
-        for gap in rec.expire(time.monotonic()):
+        now_s = time.monotonic()
+        for gap in rec.expire(now_s):
             loss_pub.put(rec.loss_record(gap))
             svc.event(EventKind.RECORDING_LOSS, rec.loss_text(gap), rec.session_time_s())
+        for ask in rec.cache_asks_due(now_s):  # after expire: a hole declared lost is not asked for again
+            svc.node.ask_cache(*ask, rec.on_sample)
         wake.wait(CLOCK_PERIOD_S)
 
 

@@ -108,8 +108,14 @@ def test_link_cut_makes_plant_safe_and_only_rearm_resumes(lab):
     states = rec.stream("hil/linkcut/plant/state")
     # Nothing of the cut is lost: what rig published while cut off reached the file once it healed.
     for stream in ("plant/state", "plant/measurement"):
-        seq = np.sort(np.asarray(rec.stream(f"hil/linkcut/{stream}")["header.seq"]))
-        assert len(seq) and np.all(np.diff(seq) == 1), f"{stream}: {int(np.sum(np.diff(seq) - 1))} samples lost in the cut"
+        recorded = rec.stream(f"hil/linkcut/{stream}")
+        order = np.argsort(np.asarray(recorded["header.seq"]))
+        seq, t_s = np.asarray(recorded["header.seq"])[order], np.asarray(recorded["header.t"])[order]
+        holes = [(int(seq[i]) + 1, int(seq[i + 1]) - 1, float(t_s[i]), float(t_s[i + 1]))
+                 for i in np.flatnonzero(np.diff(seq) != 1)]
+        assert len(seq) and not holes, (f"{stream}: holes (first, last seq, t before, t after) {holes}; cut at "
+                                        f"t ~ 1 s, ready again at t = {t_ready}; hil.sync loss: "
+                                        f"{rec.metadata.get('hil.sync', {}).get('loss')}")
     assert not [e.detail for e in rec.stream("hil/linkcut/events") if e.kind == "recording_loss"]
     t = np.asarray(states["header.t"])
     arm_state = np.asarray(list(states["arm_state"]))

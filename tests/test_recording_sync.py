@@ -76,6 +76,24 @@ def test_an_injected_clock_offset_is_measured_and_corrected_in_the_file(tmp_path
     assert json.loads(metadata["hil.sync"]["uncorrected_messages"]) == {}
 
 
+def test_a_hole_zenoh_leaves_open_is_asked_of_the_publishers_cache(tmp_path):
+    """Samples the recorder takes as lost in transit (fault injection: Zenoh's recovery thinks it delivered
+    them) come back from the publishers' caches: the file has every seq, and states no loss."""
+    out = tmp_path / "asked.mcap"
+    env = dict(os.environ, HIL_FAULT_RECORDER_SKIP="platform/state=100-104,plant/measurement=300-300")
+    done = subprocess.run([sys.executable, "-m", "hil.cli", "run", "paper-c", "--mode", "real-time",
+                           "--set", "duration_s=3.0", "--out", str(out)], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    metadata, messages = read_mcap(out)
+    for stream in ("platform/state", "plant/measurement"):
+        seqs = sorted(d.header.seq for tp, _m, d in messages if tp.endswith(stream))
+        assert seqs == list(range(len(seqs))) and len(seqs) > 500, f"{stream}: {len(seqs)} samples, holes"
+    loss = json.loads(metadata["hil.sync"]["loss"])
+    assert loss["lost_samples"] == 0 and loss["cache_asks"] >= 2, loss
+    assert not [d for tp, _m, d in messages if tp.endswith("/events") and d.kind == "recording_loss"]
+
+
 class Proc:
     """A process in a namespace host with its stdout lines in a queue."""
 

@@ -65,6 +65,11 @@ class Received:
         return self._key
 
     @property
+    def cache_source(self) -> recovery.CacheSource | None:
+        """The advanced publisher that sent it and its number there (read on demand, like the stamp)."""
+        return None if self._sample is None else recovery.cache_source(self._sample)
+
+    @property
     def zenoh_time_ns(self) -> int | None:
         """Zenoh's HLC stamp (Unix ns): the sender's clock peer to peer, the router's through one.
 
@@ -288,6 +293,22 @@ class Node:
             subscriber = self.session.declare_subscriber(key_expr, handler)
         self._declared.append(subscriber)
         return subscriber
+
+    def ask_cache(self, key_expr: str, zid: str, eid: int, first_sn: int, last_sn: int,
+                  callback: Callable[[Received], None], timeout_s: float = 2.0) -> None:
+        """Ask one advanced publisher's cache (`hil.transport.recovery`) for its samples
+        first_sn..last_sn; `callback(Received)` runs for each one it still holds, in a Zenoh thread.
+        Returns at once."""
+        clock_ns = self.clock_ns
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            sample = reply.ok
+            if sample is not None:
+                callback(Received(str(sample.key_expr), sample.payload.to_bytes(), clock_ns(), sample))
+
+        self.session.get(recovery.cache_selector(key_expr, zid, eid, first_sn, last_sn), self._guard(on_reply),
+                         accept_replies=zenoh.ReplyKeyExpr.ANY, consolidation=zenoh.ConsolidationMode.NONE,
+                         timeout=timeout_s)
 
     def queryable(self, key_expr: str, callback: Callable[[zenoh.Query], None]) -> zenoh.Queryable:
         """Answer queries on `key_expr`; `callback` replies with ``query.reply(key, payload)``."""

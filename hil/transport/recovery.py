@@ -8,12 +8,18 @@ AdvancedSubscriber that, on a gap in the numbers, queries that publisher's cache
 missed. A cut that, with the lease and the reconnect, stays inside the window (about 5 s of cut
 for 10 s) loses nothing from the recording (docs/recording-sync.md);
 control-path subscribers stay plain (a recovered, stale command must never reach a valve).
+
+Zenoh's own recovery can give up on a hole it could have filled: when a query it sent for an
+earlier hole (or on a heartbeat) ends, it declares every later hole still pending lost (zenoh-ext
+1.10, `flush_sequenced_source`), so a second drop during a recovery is never asked for. The
+recorder therefore asks a publisher's cache itself for what its own seq ledger still misses
+(`cache_selector`, `CacheSource`); the cache holds every sample put, whatever Zenoh dropped.
 """
 from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import Any, NamedTuple
 
 import zenoh
 import zenoh.ext as zext
@@ -74,3 +80,26 @@ def declare_subscriber(session: zenoh.Session, key_expr: str, callback) -> zext.
     return zext.declare_advanced_subscriber(
         session, key_expr, callback, recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True)
     )
+
+
+class CacheSource(NamedTuple):
+    """Which advanced publisher sent a sample, and its number there: enough to ask its cache."""
+
+    zid: str  # the publishing session's Zenoh id
+    eid: int  # the publisher's entity id in that session
+    sn: int   # the publisher's sequence number of this sample (one per put)
+
+
+def cache_source(sample: zenoh.Sample) -> CacheSource | None:
+    """The advanced publisher of a received sample (None: a plain publisher's)."""
+    info = sample.source_info
+    if info is None or info.source_id is None or info.source_sn is None:
+        return None
+    return CacheSource(str(info.source_id.zid), int(info.source_id.eid), int(info.source_sn))
+
+
+def cache_selector(key_expr: str, zid: str, eid: int, first_sn: int, last_sn: int) -> str:
+    """The selector that asks one publisher's cache for its samples first_sn..last_sn (inclusive).
+    zenoh-ext 1.10 declares the cache's queryable at `<key>/@adv/pub/<zid>/<eid>/<meta>`."""
+    return f"{key_expr}/@adv/pub/{zid}/{eid}/**?_sn={first_sn}..{last_sn}"
+
