@@ -181,9 +181,10 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
 
     # Swing damping: i_ss integrated into the x1 reference (32).
     # It damps the swing about the lean the reference plans for, not the lean itself.
+    # Not before the estimate is aligned: a phantom lean from unlearnt biases is no swing to damp.
     lean_angle, lean_rate = lean
-    sw = swing.swing_step(p.swing_damping, design.swing_gain, state.swing, pend.q4_rad - lean_angle,
-                          pend.rate_radps - lean_rate, dt)
+    swing_angle, swing_rate = (pend.q4_rad - lean_angle, pend.rate_radps - lean_rate) if pend.aligned else (0.0, 0.0)
+    sw = swing.swing_step(p.swing_damping, design.swing_gain, state.swing, swing_angle, swing_rate, dt)
 
     # Reference: global path to the local frame (pure heave: subtract the platform's heave).
     x_ref = (ref.position_m[0] + sw.offset_m, ref.position_m[1] - inp.heave_m)

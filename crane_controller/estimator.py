@@ -18,7 +18,15 @@ is learnt where the angle is known: a pendulum that is still while the tool does
 horizontally hangs along gravity, q4 = -atan(a_P1 / g') ~ 0 (a zero-velocity update). Then the
 residual f_t - k a_P1 is the bias (followed with rate ka), the gyro reads its own bias (rate kg),
 and the angle is pulled to the hanging one (rate ka): what the angle picked up from the gyro bias
-before it was known goes too. "Still" is judged from the raw gyro alone, its 0.2 s average against
+before it was known goes too. Until 1/ka (1/kg) of still time has been learnt, both biases take the
+running mean of what was learnt so far (gain dt / learnt time): a first-order filter at rate k
+alone keeps exp(-k t) of its zero start, 5 % after the 1.5 s a scenario may give before a move.
+
+Alignment (as an inertial unit aligns before it navigates): until the biases have been learnt over
+`align_s` of still time, or the gyro shows a swing larger than such a phantom (its 0.2 s and 1 s
+averages `swing_seen_radps` apart: about 0.2 deg at the rig's 1.4 s period), the estimate is not `aligned` and the controller
+does not damp on it. A phantom lean from an unlearnt bias (0.014 m/s^2 reads as 0.12 deg) would
+otherwise move the tool and swing the very payload whose stillness the learning needs. "Still" is judged from the raw gyro alone, its 0.2 s average against
 its 1 s average (a swing shows as their difference; a gyro bias, not yet learnt, as neither), so
 the judgement does not wait for the bias it is there to find.
 """
@@ -38,6 +46,8 @@ class EstimatorGains(NamedTuple):
     still_accel_mps2: float = 0.01  # ... and |a_P1| below this ...
     still_for_s: float = 0.5  # ... without a break for this long (a swing of > 0.04 deg never is)
     gyro_bias_still_per_s: float = 2.0  # kg: gyro-bias learning rate while still (the gyro reads only its bias)
+    align_s: float = 0.5  # still time learnt before the estimate drives the damping (0: aligned at once)
+    swing_seen_radps: float = 0.01  # ... unless the gyro's averages are this far apart (a real swing)
 
 
 class PendulumEstimate(NamedTuple):
@@ -49,6 +59,8 @@ class PendulumEstimate(NamedTuple):
     still_s: float = 0.0  # how long the pendulum has been still
     rate_average_radps: float = 0.0  # the raw gyro through a 0.2 s first-order average
     gyro_slow_radps: float = 0.0  # the raw gyro through a 1 s first-order average
+    learnt_s: float = 0.0  # still time the biases have been learnt over (all still phases)
+    aligned: bool = False  # biases learnt for align_s, or a swing seen: fit to damp on
 
 
 ESTIMATE_UNSTARTED = PendulumEstimate(0.0, 0.0, 0.0, False)
@@ -75,7 +87,8 @@ def estimate_step(
     if not est.started:
         q4 = atan2(f_tangential_mps2 / k, f_radial_mps2)
         # Every field given (numba types a NamedTuple by the fields passed); rate: bias not yet known.
-        return PendulumEstimate(q4, gyro_radps, 0.0, True, 0.0, 0.0, gyro_radps, gyro_radps)
+        return PendulumEstimate(q4, gyro_radps, 0.0, True, 0.0, 0.0, gyro_radps, gyro_radps, 0.0,
+                                gains.align_s <= 0.0)
     rate = gyro_radps - est.gyro_bias_radps
     # Trapezoid: the newest sample alone would leave the angle half a sample behind the swing.
     q4 = est.q4_rad + 0.5 * (rate + est.rate_radps) * dt_s
@@ -89,15 +102,20 @@ def estimate_step(
     gyro_bias = est.gyro_bias_radps
     rate_avg = est.rate_average_radps + dt_s / (0.2 + dt_s) * (gyro_radps - est.rate_average_radps)
     gyro_slow = est.gyro_slow_radps + dt_s / (1.0 + dt_s) * (gyro_radps - est.gyro_slow_radps)
-    quiet = abs(rate_avg - gyro_slow) < gains.still_rate_radps and abs(a1) < gains.still_accel_mps2
+    swinging = abs(rate_avg - gyro_slow)
+    quiet = swinging < gains.still_rate_radps and abs(a1) < gains.still_accel_mps2
     still = est.still_s + dt_s if quiet else 0.0
+    learnt = est.learnt_s
+    aligned = est.aligned or swinging > gains.swing_seen_radps or learnt >= gains.align_s
     if still >= gains.still_for_s:
-        accel_bias += gains.accel_bias_per_s * dt_s * (f_tangential_mps2 - k * a1 - accel_bias)
-        gyro_bias += gains.gyro_bias_still_per_s * dt_s * (gyro_radps - gyro_bias)
+        learnt += dt_s
+        mean_gain = dt_s / learnt  # the running mean's gain, until the filter's own rate is larger
+        accel_bias += max(gains.accel_bias_per_s * dt_s, mean_gain) * (f_tangential_mps2 - k * a1 - accel_bias)
+        gyro_bias += max(gains.gyro_bias_still_per_s * dt_s, mean_gain) * (gyro_radps - gyro_bias)
         q4 += gains.accel_bias_per_s * dt_s * (-atan2(a1, g_eff) - q4)
     h = k * g_eff * c
     if abs(h) < 1e-3:  # near horizontal the tangential force says nothing of the angle
-        return PendulumEstimate(q4, rate, gyro_bias, True, accel_bias, still, rate_avg, gyro_slow)
+        return PendulumEstimate(q4, rate, gyro_bias, True, accel_bias, still, rate_avg, gyro_slow, learnt, aligned)
     correction = (f_tangential_mps2 - accel_bias - predicted) / h
     return PendulumEstimate(
         q4 + gains.angle_per_s * dt_s * correction,
@@ -108,4 +126,6 @@ def estimate_step(
         still,
         rate_avg,
         gyro_slow,
+        learnt,
+        aligned,
     )

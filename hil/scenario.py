@@ -69,6 +69,8 @@ class ControllerSpec:
     # Learning rates while the pendulum hangs still (1/s): accelerometer bias and hanging angle; gyro bias.
     estimator_accel_bias_per_s: float = field(default=2.0, metadata={"min": 0.0, "max": 100.0})
     estimator_gyro_bias_still_per_s: float = field(default=2.0, metadata={"min": 0.0, "max": 100.0})
+    # Still time learnt before the estimate drives the swing damping (s; 0: at once; a real swing: at once).
+    estimator_align_s: float = field(default=0.5, metadata={"min": 0.0, "max": 10.0})
     path_lead_s: float = field(default=0.03, metadata={"min": 0.0, "max": 0.1})  # xd_ref += lead * planned accel
     swing_free_ramp: float = field(default=0.03, metadata={"min": 0.0, "max": 0.25})  # share of a move; 0: plain
     swing_free_lag_compensation: bool = True  # swing-free velocity reference inverts the nominal tracking loop

@@ -62,7 +62,8 @@ def test_first_call_starts_from_the_static_reading():
     f_t, f_r = 1.7, 9.3
     est = estimate_step(PAYLOAD, R, GAINS, ESTIMATE_UNSTARTED, 0.25, f_t, f_r, (0.0, 0.0), 0.0, DT)
     # the gyro's averages (the stillness judgement) start from its first reading
-    assert est == PendulumEstimate(pytest.approx(math.atan2(f_t / k, f_r)), 0.25, 0.0, True, 0.0, 0.0, 0.25, 0.25)
+    assert est == PendulumEstimate(pytest.approx(math.atan2(f_t / k, f_r)), 0.25, 0.0, True, 0.0, 0.0, 0.25, 0.25, 0.0,
+                                   False)  # not aligned: nothing learnt yet
     # released from rest at q0: f_t = r qdd4 + g sin q0 = k g sin q0, f_r = g cos q0 -> exactly q0
     f_t0 = R * qdd4(q0, 0.0) + G * math.sin(q0)
     est = estimate_step(PAYLOAD, R, GAINS, ESTIMATE_UNSTARTED, 0.0, f_t0, G * math.cos(q0), (0.0, 0.0), 0.0, DT)
@@ -192,3 +193,38 @@ def test_a_swinging_pendulum_teaches_no_gyro_bias(q0_deg):
         est = estimate_step(PAYLOAD, R, gains, est, w[i], f_t[i], f_r[i], (0.0, 0.0), 0.0, DT)
         assert est.still_s < gains.still_for_s
     assert est.gyro_bias_radps == pytest.approx(0.0, abs=1e-4)
+
+
+def test_the_biases_start_as_the_running_mean_of_the_still_time():
+    """Right after the still judgement, each bias is the mean of what it has seen, not a first-order filter
+    from zero: with 0.5 s of learning a filter at 2 /s would still miss exp(-1) = 37 % of either bias."""
+    gyro_bias, accel_bias = 0.006, 0.015
+    out = hanging_still(accel_bias, gyro_bias, 1.0)  # still from 0.5 s, learning for the last 0.5 s
+    end = out[-1]
+    assert 0.45 < end.learnt_s <= 0.5 + DT
+    # the mean of 100 samples: within 4 sigma of the noise's mean (0.002 / 10 and 0.02 / 10)
+    assert end.gyro_bias_radps == pytest.approx(gyro_bias, abs=0.0008)
+    assert end.accel_bias_mps2 == pytest.approx(accel_bias, abs=0.008)
+
+
+def test_aligned_only_once_the_biases_are_learnt():
+    gains = ControllerParams(model=MODEL).estimator
+    out = hanging_still(0.015, 0.004, 1.5)
+    aligned_at = next(i for i, e in enumerate(out) if e.aligned) * DT
+    # still after still_for_s, then align_s of learning
+    assert aligned_at == pytest.approx(gains.still_for_s + gains.align_s, abs=3 * DT)
+    assert all(e.aligned for e in out[int(aligned_at / DT):])  # it stays aligned
+
+
+@pytest.mark.parametrize("q0_deg", [2.0, 45.0])
+def test_a_real_swing_aligns_at_once(q0_deg):
+    """A swing the gyro shows is damped before any bias is learnt (paper-a drops the payload at 45 deg)."""
+    _t, _q, out = run_observer(q0_deg, 1.0)
+    first = next(i for i, e in enumerate(out) if e.aligned)
+    assert first * DT < 0.1 and out[-1].learnt_s == 0.0
+
+
+def test_alignment_can_be_switched_off():
+    gains = ControllerParams(model=MODEL).estimator._replace(align_s=0.0)
+    est = estimate_step(PAYLOAD, R, gains, ESTIMATE_UNSTARTED, 0.0, 0.0, G, (0.0, 0.0), 0.0, DT)
+    assert est.aligned

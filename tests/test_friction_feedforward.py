@@ -33,11 +33,14 @@ def test_the_command_is_the_valve_law_at_the_commanded_velocity_plus_the_compres
     """With the plant's inputs held, both runs command the same cylinder velocities v (the feed-forward
     feeds nothing back): the bare command is (19) at v, the compensated one (19) at v + the oil for the
     change of the nominal friction F(v), which the state carries from period to period."""
-    des, steps = _run(True)
+    # 70 periods: with the plant held, the PID's integral saturates a spool after ~0.39 s, and the
+    # scaling that follows is no longer the same in both runs.
+    des, steps = _run(True, periods=70)
     hyd, geom, dt = des.params.model.hydraulics, des.params.model.geometry, des.dt_s
-    _, bare = _run(False)
+    _, bare = _run(False, periods=70)
     changed = 0
     for (previous, state, o, q), (_, _, o_bare, _) in zip(steps, bare):
+        assert o.valve_scale == o_bare.valve_scale == 1.0
         ext = cylinder_extensions(geom, q)
         for i in range(3):
             pressure = 80e5 - 10e5 * i

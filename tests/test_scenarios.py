@@ -67,6 +67,7 @@ BROKEN = [
     ('name = "x"\n[controller]\nestimator_accel_bias_per_s = -0.5\n', r"controller\.estimator_accel_bias_per_s: must be >= 0"),
     ('name = "x"\n[controller]\nestimator_accel_bias_per_s = "fast"\n', r"controller\.estimator_accel_bias_per_s: expected a number"),
     ('name = "x"\n[controller]\nestimator_gyro_bias_still_per_s = 500.0\n', r"estimator_gyro_bias_still_per_s: must be <= 100"),
+    ('name = "x"\n[controller]\nestimator_align_s = -1.0\n', r"controller\.estimator_align_s: must be >= 0"),
 ]
 
 
@@ -107,9 +108,11 @@ def test_unknown_scenario_lists_the_shipped_ones():
 
 def test_the_estimators_still_learning_rates_reach_the_controller():
     setup = build(load_scenario("paper-b", ["controller.estimator_accel_bias_per_s=0.7",
-                                            "controller.estimator_gyro_bias_still_per_s=1.5"]))
+                                            "controller.estimator_gyro_bias_still_per_s=1.5",
+                                            "controller.estimator_align_s=0.25"]))
     assert setup.controller.estimator.accel_bias_per_s == 0.7
     assert setup.controller.estimator.gyro_bias_still_per_s == 1.5
+    assert setup.controller.estimator.align_s == 0.25
     default = build(load_scenario("paper-b")).controller
     assert default.estimator == cc.ControllerParams(model=default.model).estimator  # scenario defaults = library's
 

@@ -1,9 +1,8 @@
 """The issue's targets on the shipped scenarios, sensor noise on, default swing damping.
 
 These run whole scenarios (a few seconds in all): a regression guard for the control design.
-B's swing reduction (>= 50 % below paper-b-off, which differs only in its swing damping) is met on the
-shipped scenario (seed 2: 50.2 %) and seed 4; seeds 1 and 3 reach 49.4 and 49.9 %, asserted at what is
-reached and explained in docs/results.md.
+B's swing reduction (>= 50 % below paper-b-off, which differs only in its swing damping) is asserted on
+noise seeds 1-4 (50.2 / 50.2 / 50.6 / 50.2 %, docs/results.md).
 """
 from __future__ import annotations
 
@@ -33,15 +32,14 @@ def test_b_stays_on_the_line_and_residual_swing_dies(m):
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_b_stays_on_the_line_on_every_noise_seed(seed):
+def test_b_stays_on_the_line_and_halves_the_swing_on_every_noise_seed(seed):
     """Seed 1 left the line by 10.2 mm when the observer learnt the IMU's biases only slowly before the move."""
     on = simulate(load_scenario("paper-b", [f"seed={seed}"]), None).metrics
     off = simulate(load_scenario("paper-b-off", [f"seed={seed}"]), None).metrics
     assert on["B_line_deviation_max_m"] <= 0.010
     assert on["B_residual_swing_deg"] < 0.5
-    # >= 50 % below off on seeds 2 and 4; seeds 1 and 3 reach 49.4 and 49.9 %: IMU biases not yet learnt when
-    # the payload is first damped swing it ~0.02 deg before the move (docs/results.md).
-    assert on["B_swing_peak_during_move_deg"] <= (0.5 if seed in (2, 4) else 0.51) * off["B_swing_peak_during_move_deg"]
+    # Seeds 1 and 3 fell short (49.4, 49.9 %) until the observer aligned before it drove the damping.
+    assert on["B_swing_peak_during_move_deg"] <= 0.5 * off["B_swing_peak_during_move_deg"]
 
 
 def test_b_friction_feed_forward_lowers_the_swing_on_every_noise_seed():
