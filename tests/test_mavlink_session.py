@@ -18,7 +18,7 @@ from hil.session_file import load_session
 from hil.setup import build
 from hil.sim_session import period_of
 from test_realtime_support import sessions  # noqa: F401  (fixture)
-from test_realtime_support import not_armed_is_still, segments, unexplained_safe
+from test_realtime_support import commands_delayed, not_armed_is_still, segments, unexplained_safe
 
 pytestmark = pytest.mark.slow
 DT = 0.005
@@ -40,9 +40,10 @@ def safe_entries(rec) -> list[str]:
 def unexplained_mavlink_safe(rec) -> list[str]:
     """SAFE entries a stall of the host does not explain (test_realtime_support.unexplained_safe, with the
     rig's clock): a stale command or a sensor timeout is explained when, within 50 ms before it, the adapter
-    handled a rig sample more than a period late (plant/timing wake_late_s) or the emulator itself woke
+    handled a rig sample more than a period late (plant/timing wake_late_s), the emulator itself woke
     half a period late (a FIFO process pinned to its CPU: only a stalled host delays it; seen as a gap in
-    plant/measurement times); any other reason (deadman, link) never is."""
+    plant/measurement times) or a command took more than a period to reach the recorder (a stalled
+    transport); any other reason (deadman, link) never is."""
     timing = rec.stream("hil/local/plant/timing")
     t_timing, late = np.asarray(timing["header.t"]), np.asarray(timing["wake_late_s"])
     t_rig = np.asarray(rec.stream("hil/local/plant/measurement")["header.t"])
@@ -53,7 +54,7 @@ def unexplained_mavlink_safe(rec) -> list[str]:
             continue
         t0, t1 = e.header.t - 0.05, e.header.t
         stalled = (np.any(late[(t_timing > t0) & (t_timing <= t1)] > DT)
-                   or np.any((skipped_at > t0) & (skipped_at <= t1)))
+                   or np.any((skipped_at > t0) & (skipped_at <= t1)) or commands_delayed(rec, t0, t1, DT))
         if not (stalled and e.detail.startswith(("stale_command", "rig link sensor_timeout"))):
             out.append(e.detail)
     return out
