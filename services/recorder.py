@@ -390,9 +390,11 @@ def run(svc: Service) -> None:
         os.nice(LOCKSTEP_NICENESS)
     rec = Recorder(svc, out)
     node = svc.node
-    # direct: written from Zenoh's receiving thread (on_sample holds the recorder's lock): no hand-off per message
+    # Lockstep: direct, written from Zenoh's receiving thread (no hand-off, the least CPU a tick). Real
+    # time: handed to a thread of zenoh-python's, so receiving and writing overlap on two cores (soak:
+    # median 110 500 against 90 000 msg/s direct, 6 alternated runs) and the link is read while we write.
     node.subscribe(keys.session_prefix(svc.session) + "/**", rec.on_sample, recover=True, on_miss=rec.on_miss,
-                   direct=True)
+                   direct=svc.time_mode == "lockstep")
     node.queryable(node.key("progress"), rec.on_progress)
     live: set[str] = set()
     wake = threading.Event()

@@ -294,6 +294,47 @@ def test_background_flush_thread(tmp_path):
         assert count_readable(path) == 1
 
 
+def test_writers_do_not_wait_while_the_flusher_compresses(tmp_path):
+    """The background flusher compresses a chunk outside the writers' lock: with its compressor held
+    mid-chunk, writes still go through; every message is in the file, in order, once it resumes."""
+    import threading
+
+    path = tmp_path / "off-lock.mcap"
+    clock = FakeClock()
+    compressing, resume = threading.Event(), threading.Event()
+    recorder = McapRecorder(path, clock=clock, flush_interval_s=0.01, background_flush=True)
+    zstd = recorder._writer._compress
+
+    def held_compress(data):
+        compressing.set()
+        assert resume.wait(30)
+        return zstd(data)
+
+    recorder._writer._compress = held_compress
+    recorder.add_channel(STATE_TOPIC, PlantState)
+    payloads = [plant_state(i).SerializeToString() for i in range(300)]
+    for i in range(100):
+        assert recorder.write(STATE_TOPIC, payloads[i], T0_NS + i, T0_NS + i, i)
+    clock.now = 1.0  # the flusher's next round seals those 100 and compresses them
+    assert compressing.wait(10)
+    wrote_more = threading.Event()
+
+    def write_more():
+        for i in range(100, 300):
+            recorder.write(STATE_TOPIC, payloads[i], T0_NS + i, T0_NS + i, i)
+        wrote_more.set()
+
+    writer = threading.Thread(target=write_more)
+    writer.start()
+    try:
+        assert wrote_more.wait(10), "write() waited for the compression"
+    finally:
+        resume.set()
+        writer.join()
+        recorder.close()
+    assert [m.data for _t, m, _d in read_all(path)] == payloads
+
+
 # -- torn files and recover --------------------------------------------------------------------------
 def chunk_boundaries(path):
     """(end offset, messages in chunk) of every chunk, from the complete file's index."""

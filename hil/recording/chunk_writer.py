@@ -22,7 +22,7 @@ import struct
 import sys
 import zlib
 from array import array
-from typing import IO
+from typing import IO, NamedTuple
 
 import numpy as np
 
@@ -50,6 +50,13 @@ def _compressor(compression: str):
     if compression == "":
         return None
     raise ValueError(f"compression must be 'zstd', 'lz4' or '' (none), got {compression!r}")
+
+
+class SealedChunk(NamedTuple):
+    """A chunk taken off the writer (seal_chunk), not yet compressed or written."""
+
+    data: bytearray  # its uncompressed records
+    indexed: list  # [(channel id, array('Q') of log ns, offset pairs)], by each channel's first message
 
 
 class ChunkWriter:
@@ -179,13 +186,29 @@ class ChunkWriter:
         self._stream.flush()
 
     # -- internals ----------------------------------------------------------------------------
-    def _close_chunk(self) -> None:
-        """Write the open chunk and its message indexes, if it holds a message."""
+    def seal_chunk(self) -> SealedChunk | None:
+        """Take the open chunk and its message indexes off the writer, without copying, compressing or
+        writing them (None if it holds no message): messages added next go to a new chunk, and the
+        caller writes this one with write_chunk, in seal order, e.g. while others keep adding messages."""
         # In order of each channel's first message in the chunk, as mcap's Writer has them
         indexed = sorted(((cid, pairs) for cid, pairs in self._index.items() if pairs), key=lambda item: item[1][1])
         if not indexed:
-            return  # schemas and channels alone stay in the chunk until a message joins them
-        data = bytes(self._chunk)
+            return None  # schemas and channels alone stay in the chunk until a message joins them
+        sealed = SealedChunk(self._chunk, indexed)
+        self._chunk = bytearray()
+        for cid, _ in indexed:
+            self._index[cid] = array("Q")
+        return sealed
+
+    def _close_chunk(self) -> None:
+        """Write the open chunk and its message indexes, if it holds a message."""
+        sealed = self.seal_chunk()
+        if sealed is not None:
+            self.write_chunk(sealed)
+
+    def write_chunk(self, sealed: SealedChunk) -> None:
+        """Compress and write a sealed chunk and its message indexes; touches nothing add_message does."""
+        data, indexed = bytes(sealed.data), sealed.indexed
         log_times = [np.frombuffer(pairs, dtype=np.uint64)[0::2] for _, pairs in indexed]  # no Python int per message
         start_ns = int(min(times.min() for times in log_times))
         end_ns = int(max(times.max() for times in log_times))
@@ -208,7 +231,6 @@ class ChunkWriter:
             count = len(pairs) // 2
             self._channel_counts[cid] = self._channel_counts.get(cid, 0) + count  # first-message order
             self._message_count += count
-            self._index[cid] = array("Q")
         self._write(b"".join(parts))
         ChunkIndex(
             message_start_time=start_ns, message_end_time=end_ns, chunk_start_offset=chunk_start,
@@ -220,7 +242,6 @@ class ChunkWriter:
         else:
             self._start_ns, self._end_ns = min(self._start_ns, start_ns), max(self._end_ns, end_ns)
         self._chunk_count += 1
-        self._chunk = bytearray()
 
     def _append_definition(self, record: Schema | Channel) -> None:
         """Into the open chunk, so a torn file holds every definition before its messages."""

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import sys
 import threading
 import time
 from typing import IO, Any, Callable, Mapping
@@ -62,12 +63,14 @@ class McapRecorder:
     :param flush_interval_s: close the chunk and flush to the OS at least this often, s.
     :param clock: returns seconds (monotonic); injected so tests need no sleeps.
     :param compression: ``"zstd"`` (default), ``"lz4"`` or ``"none"``, per chunk.
-    :param chunk_size: also close a chunk once it holds this many bytes.
+    :param chunk_size: also close a chunk once it holds this many bytes (not with background_flush:
+        there only the flusher closes chunks, so no writer thread ever compresses one).
     :param validate_payloads: parse each payload with its channel's class and reject
         (count, do not write) those that fail; ~0.7 us per 150-byte message.
     :param fsync: also ``os.fsync`` at each flush (survives power loss, costs ms).
     :param background_flush: run a daemon thread that calls ``maybe_flush`` each
-        ``flush_interval_s`` of real time, so an idle recorder still flushes.
+        ``flush_interval_s`` of real time, so an idle recorder still flushes. It compresses and
+        writes each chunk outside the lock that ``write`` takes: writers never wait for zstd.
     :param strict: raise on a bad payload / unknown topic instead of counting it.
 
     Thread-safe: ``write`` may be called from several subscriber callbacks at once.
@@ -98,14 +101,17 @@ class McapRecorder:
         else:
             self._stream = output
             self._owns_stream = False
-        self._writer = ChunkWriter(self._stream, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+        # With the flusher, chunks close on its interval only (see chunk_size).
+        self._writer = ChunkWriter(self._stream, chunk_size=sys.maxsize if background_flush else chunk_size,
+                                   compression=_COMPRESSION[compression])
         self._writer.start(profile=profile, library=library)
         self._flush_interval_s = float(flush_interval_s)
         self._clock = clock
         self._validate = validate_payloads
         self._fsync = fsync
         self._strict = strict
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the open chunk and the counters
+        self._io_lock = threading.Lock()  # the stream: taken after _lock, or alone by a flush in progress
         self._closed = False
         self._schema_ids: dict[str, int] = {}
         # topic -> (channel id, message class, scratch instance that validates payloads)
@@ -231,16 +237,25 @@ class McapRecorder:
             return written
 
     def maybe_flush(self) -> bool:
-        """Flush if ``flush_interval_s`` has passed since the last flush; True if it did."""
+        """Flush if ``flush_interval_s`` has passed since the last flush; True if it did. The chunk is
+        taken under the writers' lock and compressed and written after it is released."""
         with self._lock:
             if self._closed:
                 return False
             now = self._clock()
             if now - self._last_flush < self._flush_interval_s:
                 return False
-            self._safe_flush_locked()
             self._last_flush = now
-            return True
+            sealed = self._writer.seal_chunk()
+            self._io_lock.acquire()  # before _lock goes: chunks reach the stream in the order they were sealed
+        try:
+            error = self._write_sealed(sealed)
+        finally:
+            self._io_lock.release()
+        if error is not None:
+            with self._lock:
+                self._count_error("write_errors", error)
+        return True
 
     def flush(self) -> None:
         """Close the chunk in progress and flush the file object to the OS now."""
@@ -257,7 +272,8 @@ class McapRecorder:
             raise TypeError(f"metadata {name!r}: keys and values must be str, bad keys {bad!r}")
         with self._lock:
             self._check_open()
-            self._writer.add_metadata(name, dict(data))
+            with self._io_lock:
+                self._writer.add_metadata(name, dict(data))
             self._safe_flush_locked()
 
     def add_attachment(
@@ -267,13 +283,14 @@ class McapRecorder:
         """Add an MCAP Attachment (a config file, a plot...), flushed to the OS at once."""
         with self._lock:
             self._check_open()
-            self._writer.add_attachment(
-                create_time=create_time_ns,
-                log_time=time.time_ns() if log_time_ns is None else log_time_ns,
-                name=name,
-                media_type=media_type,
-                data=bytes(data),
-            )
+            with self._io_lock:
+                self._writer.add_attachment(
+                    create_time=create_time_ns,
+                    log_time=time.time_ns() if log_time_ns is None else log_time_ns,
+                    name=name,
+                    media_type=media_type,
+                    data=bytes(data),
+                )
             self._safe_flush_locked()
 
     # -- closing --------------------------------------------------------------------------
@@ -288,10 +305,11 @@ class McapRecorder:
                 return self.stats
             self._closed = True
             try:
-                self._writer.finish()
-                self._stream.flush()
-                if self._fsync:
-                    os.fsync(self._stream.fileno())
+                with self._io_lock:
+                    self._writer.finish()
+                    self._stream.flush()
+                    if self._fsync:
+                        os.fsync(self._stream.fileno())
             finally:
                 if self._owns_stream:
                     self._stream.close()
@@ -310,10 +328,26 @@ class McapRecorder:
             raise RecorderClosed("the recorder is closed")
 
     def _flush_locked(self) -> None:
-        self._writer.flush()  # closes the chunk, writes it and flushes the file object
-        if self._fsync:
-            os.fsync(self._stream.fileno())
-        self.stats.flushes += 1
+        with self._io_lock:  # a flusher's chunk in progress first
+            self._writer.flush()  # closes the chunk, writes it and flushes the file object
+            if self._fsync:
+                os.fsync(self._stream.fileno())
+            self.stats.flushes += 1
+
+    def _write_sealed(self, sealed) -> str | None:
+        """Under _io_lock alone: write a sealed chunk (if any), flush; the error, if one (strict: raised)."""
+        try:
+            if sealed is not None:
+                self._writer.write_chunk(sealed)
+            self._stream.flush()
+            if self._fsync:
+                os.fsync(self._stream.fileno())
+            self.stats.flushes += 1
+        except Exception as exc:  # an I/O error must not stop the flusher
+            if self._strict:
+                raise
+            return f"flush: {type(exc).__name__}: {exc}"
+        return None
 
     def _append_locked(self, topic: str | None, channel_id: int, payload: bytes, log_time_ns: int,
                        publish_time_ns: int, sequence: int) -> bool:
