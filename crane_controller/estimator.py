@@ -22,13 +22,16 @@ before it was known goes too. Until 1/ka (1/kg) of still time has been learnt, b
 running mean of what was learnt so far (gain dt / learnt time): a first-order filter at rate k
 alone keeps exp(-k t) of its zero start, 5 % after the 1.5 s a scenario may give before a move.
 
+"Still" is judged from the raw gyro alone, its 0.2 s average against its 1 s average (a swing
+shows as their difference; a gyro bias, not yet learnt, as neither), so the judgement does not
+wait for the bias it is there to find.
+
 Alignment (as an inertial unit aligns before it navigates): until the biases have been learnt over
-`align_s` of still time, or the gyro shows a swing larger than such a phantom (its 0.2 s and 1 s
-averages `swing_seen_radps` apart: about 0.2 deg at the rig's 1.4 s period), the estimate is not `aligned` and the controller
-does not damp on it. A phantom lean from an unlearnt bias (0.014 m/s^2 reads as 0.12 deg) would
-otherwise move the tool and swing the very payload whose stillness the learning needs. "Still" is judged from the raw gyro alone, its 0.2 s average against
-its 1 s average (a swing shows as their difference; a gyro bias, not yet learnt, as neither), so
-the judgement does not wait for the bias it is there to find.
+`align_s` of still time, or the gyro shows a swing larger than a phantom could be (its 0.2 s and
+1 s averages `swing_seen_radps` apart: about 0.2 deg at the rig's 1.4 s period), the estimate is
+not `aligned` and the controller does not damp on it. A phantom lean from unlearnt biases (0.014
+m/s^2 reads as 0.12 deg) would otherwise move the tool and swing the very payload whose stillness
+the learning needs.
 """
 from __future__ import annotations
 

@@ -332,12 +332,16 @@ def skipped_samples(session: str, spec: str | None) -> set[tuple[str, int]]:
     """The (key, header.seq) pairs SKIP_ENV's value names."""
     out: set[tuple[str, int]] = set()
     for item in filter(None, (spec or "").split(",")):
-        stream, _, seqs = item.partition("=")
+        stream, _, seqs = (part.strip() for part in item.partition("="))
         first, _, last = seqs.partition("-")
         try:
-            out.update((topic(session, stream.strip()), seq) for seq in range(int(first), int(last or first) + 1))
+            seq_range = range(int(first), int(last or first) + 1)
         except ValueError:
-            raise SystemExit(f"{SKIP_ENV}: {item!r}: expected stream=first-last (header.seq)") from None
+            seq_range = range(0)
+        if stream not in STREAM_TYPES or not seq_range:
+            raise SystemExit(f"{SKIP_ENV}: {item!r}: expected stream=first-last (a recorded stream, header.seq "
+                             f"first <= last)")
+        out.update((topic(session, stream), seq) for seq in seq_range)
     return out
 
 

@@ -101,7 +101,9 @@ class McapRecorder:
         else:
             self._stream = output
             self._owns_stream = False
-        # With the flusher, chunks close on its interval only (see chunk_size).
+        # With the flusher, chunks close on its interval only (see chunk_size): no writer ever writes the
+        # stream, so maybe_flush may write a chunk outside _lock.
+        self._flush_off_lock = background_flush
         self._writer = ChunkWriter(self._stream, chunk_size=sys.maxsize if background_flush else chunk_size,
                                    compression=_COMPRESSION[compression])
         self._writer.start(profile=profile, library=library)
@@ -237,8 +239,8 @@ class McapRecorder:
             return written
 
     def maybe_flush(self) -> bool:
-        """Flush if ``flush_interval_s`` has passed since the last flush; True if it did. The chunk is
-        taken under the writers' lock and compressed and written after it is released."""
+        """Flush if ``flush_interval_s`` has passed since the last flush; True if it did. With
+        background_flush the chunk is taken under the writers' lock and compressed and written after."""
         with self._lock:
             if self._closed:
                 return False
@@ -246,6 +248,9 @@ class McapRecorder:
             if now - self._last_flush < self._flush_interval_s:
                 return False
             self._last_flush = now
+            if not self._flush_off_lock:  # a writer may close a full chunk itself: all under _lock
+                self._safe_flush_locked()
+                return True
             sealed = self._writer.seal_chunk()
             self._io_lock.acquire()  # before _lock goes: chunks reach the stream in the order they were sealed
         try:
