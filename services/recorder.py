@@ -426,7 +426,10 @@ def run(svc: Service) -> None:
         svc.stop.wait()
     finally:
         wake.set()
-        clock_thread.join(2 * CLOCK_PINGS * CLOCK_TIMEOUT_S)
+        # At most the one exchange in progress (the loop checks stop between services), so that with the
+        # file's close and the bounded Zenoh close (1.5 s) the stop stays well inside the runner's 6 s
+        # (a recorder stop once took longer in CI, all-peer layout, where pings to departed peers time out).
+        clock_thread.join(CLOCK_PINGS * CLOCK_TIMEOUT_S)
         stats = rec.close()
         svc.record_loop(t0, time.perf_counter() - t0)
         late = f" ({rec.after_close} arrived after the close, not written)" if rec.after_close else ""
