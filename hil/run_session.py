@@ -55,7 +55,9 @@ SERVICES = {  # service name -> module
     "plant": "services.plant_adapter",
 }
 READY_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 6.0  # a clean stop of a loaded 2-core host can take seconds; a hang is still killed
+# A clean stop of a loaded 2-core host can take seconds; a hang is still killed. 6 s was overrun twice
+# in CI in the all-peer lockstep layout (the recorder once, the plant once; not reproduced locally).
+STOP_TIMEOUT_S = 10.0
 RECORDER_TIMEOUT_S = 5.0
 START_LEAD_S = 0.25  # real-time: session time 0 is this long after the runner sends SessionStart
 ARM_AFTER_S = 0.1  # real-time: `hil run` arms the adapter this long after session time 0
@@ -94,8 +96,15 @@ class RunOutcome:
     expected: list[str] = field(default_factory=list)  # what a scenario's kill events caused, as planned
 
 
+_SAY_LOCK = threading.Lock()
+
+
 def _say(line: str) -> None:
-    print(line, flush=True)
+    """One line, whole: Zenoh callbacks (progress) and the main thread (clock checks) both say things,
+    and print() writes the text and its newline apart, so two lines could share one."""
+    with _SAY_LOCK:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
 
 
 def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", out: Path | None = None,

@@ -427,8 +427,8 @@ def run(svc: Service) -> None:
     finally:
         wake.set()
         # At most the one exchange in progress (the loop checks stop between services), so that with the
-        # file's close and the bounded Zenoh close (1.5 s) the stop stays well inside the runner's 6 s
-        # (a recorder stop once took longer in CI, all-peer layout, where pings to departed peers time out).
+        # file's close and the bounded Zenoh close (1.5 s) the stop stays well inside the runner's stop
+        # timeout (a recorder stop once took over 6 s in CI, all-peer layout, pings to departed peers).
         clock_thread.join(CLOCK_PINGS * CLOCK_TIMEOUT_S)
         stats = rec.close()
         svc.record_loop(t0, time.perf_counter() - t0)
