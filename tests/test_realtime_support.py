@@ -28,6 +28,13 @@ SESSION = "local"
 LOCK_PATH = Path(tempfile.gettempdir()) / "heave-hil-realtime-tests.lock"
 
 
+def take_turn():
+    """This worker's turn for a real-time session: the open lock file (closing it ends the turn)."""
+    lock = open(LOCK_PATH, "w")
+    fcntl.flock(lock, fcntl.LOCK_EX)
+    return lock
+
+
 class Session(HilProcess):
     """A real-time `hil run` in the background, with helpers to wait on what it prints."""
 
@@ -35,8 +42,7 @@ class Session(HilProcess):
                  rt_priority: bool = True):
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.out = out
-        self._lock = open(LOCK_PATH, "w")
-        fcntl.flock(self._lock, fcntl.LOCK_EX)
+        self._lock = take_turn()
         argv = ["run", scenario, "--mode", "real-time", "--out", str(out),
                 "--listen", self.endpoint, "--set", f"duration_s={duration_s}", *extra]
         if rt_priority:

@@ -79,15 +79,12 @@ def test_an_injected_clock_offset_is_measured_and_corrected_in_the_file(tmp_path
 def test_a_hole_zenoh_leaves_open_is_asked_of_the_publishers_cache(tmp_path):
     """Samples the recorder takes as lost in transit (fault injection: Zenoh's recovery thinks it delivered
     them) come back from the publishers' caches: the file has every seq, and states no loss."""
-    import fcntl
-
-    from test_realtime_support import LOCK_PATH
+    from test_realtime_support import take_turn
 
     out = tmp_path / "asked.mcap"
     # Early samples (0.3-0.5 s): a hole is asked for once it is 1 s old, in the recorder's next clock round.
     env = dict(os.environ, HIL_FAULT_RECORDER_SKIP="platform/state=100-104,plant/measurement=60-60")
-    with open(LOCK_PATH, "w") as turn:  # real-time sessions of parallel workers take turns
-        fcntl.flock(turn, fcntl.LOCK_EX)
+    with take_turn():  # real-time sessions of parallel workers take turns
         done = subprocess.run([sys.executable, "-m", "hil.cli", "run", "paper-c", "--mode", "real-time",
                                "--set", "duration_s=5.0", "--out", str(out)], cwd=ROOT, env=env,
                               capture_output=True, text=True, timeout=120)
