@@ -1,6 +1,6 @@
 """Redundancy resolution: weighted pseudo-inverse (10)-(12) and joint-limit avoidance (14)-(15).
 
-Correction to the paper (ARCHITECTURE.md): eq. (13) as printed climbs h. With the W-weighted
+Correction to the paper (docs/conventions.md): eq. (13) as printed climbs h. With the W-weighted
 projector of (12) we descend in the W metric, qd0 = -k W^-1 dh/dq, which never raises h.
 """
 from __future__ import annotations

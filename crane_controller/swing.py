@@ -1,6 +1,6 @@
 """Swing damping of the unactuated q4 by LQR, eqs. (27)-(32), and our default 4-state form.
 
-Paper form (as printed, with ARCHITECTURE.md's corrections: B a column, i_ss = -K x_ss,
+Paper form (as printed, with the corrections of docs/conventions.md: B a column, i_ss = -K x_ss,
 i_ss = xdd_P1): x_ss = [q4, qd4]; the integral of i_ss is added to xd_ref's x1 component.
 It knows no tool position, so the integral settles at a leftover velocity that the Kp loop
 turns into a lasting tool offset (kept, and shown in the metrics).

@@ -201,7 +201,7 @@ def test_step_advances_time_and_reports_truth(plant):
     assert tr.tool_local == pytest.approx(tp, abs=1e-12)
     assert tr.tool_global == pytest.approx((tp[0], tp[1] + 0.25), abs=1e-12)
     lc = plant.rig.payload.com_distance_m
-    # C = P + Lc [sin q4, -cos q4] (ARCHITECTURE conventions)
+    # C = P + Lc [sin q4, -cos q4] (docs/conventions.md)
     assert tr.payload_global == pytest.approx((tp[0] + lc * math.sin(0.1), tp[1] + 0.25 - lc * math.cos(0.1)))
 
 

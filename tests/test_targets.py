@@ -59,5 +59,5 @@ def test_c_compensates_heave_and_keeps_the_payload_still(m):
 def test_paper_form_leaves_a_lasting_tool_offset_our_form_does_not():
     paper = simulate(load_scenario("paper-a", ["controller.swing_damping='paper'"]), None).metrics
     ours = simulate(load_scenario("paper-a"), None).metrics
-    assert paper["lasting_tool_offset_m"] > 0.05  # tens of centimetres, as ARCHITECTURE.md predicts
+    assert paper["lasting_tool_offset_m"] > 0.05  # about ten centimetres, as docs/architecture.md predicts
     assert ours["lasting_tool_offset_m"] < 0.01

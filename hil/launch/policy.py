@@ -5,7 +5,7 @@
   the controller's liveliness and arms only once it is there).
 * A service that drives actuators (`ACTUATOR_SERVICES`: the plant adapter, the platform
   generator) is never restarted automatically, whatever a request says: after a crash an
-  operator decides (ARCHITECTURE, "Safety lives in the plant adapter").
+  operator decides (docs/architecture.md, "Safety lives in the plant adapter").
 * An agent builds a service's command line itself, from the service's module and flags of
   `ALLOWED_FLAGS` only: a request names a service, never a program.
 """

@@ -1,6 +1,6 @@
 """`Node`: one service's Zenoh session, and nothing else.
 
-On open a node declares what every service must have (ARCHITECTURE, "Services and streams"):
+On open a node declares what every service must have (docs/architecture.md, "Services and streams"):
 
 * a liveliness token ``hil/<session>/@live/<service>``, gone when the process dies
   (kill -9: at once, as TCP closes; a hung process: after the link lease);
