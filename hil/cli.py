@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -15,10 +16,12 @@ class UserError(Exception):
 
 def _known_errors() -> tuple[type[BaseException], ...]:
     from platform_motion import EnvelopeError, ProfileError
+    from hil.metrics import NoSamplesError
     from hil.recording.recover import NotAnMcapFile
     from hil.session_file import RecordingError
 
-    return (ConfigError, EnvelopeError, ProfileError, RecordingError, NotAnMcapFile, UserError, FileNotFoundError)
+    return (ConfigError, EnvelopeError, ProfileError, RecordingError, NotAnMcapFile, NoSamplesError, UserError,
+            FileNotFoundError)
 
 
 def cmd_sim(args) -> int:
@@ -136,7 +139,9 @@ def cmd_run(args) -> int:
     print(f"{args.scenario} ({args.mode}): {outcome.ticks_done}/{outcome.ticks_total} ticks in {outcome.wall_s:.2f} s "
           f"({outcome.ticks_per_s:.0f} ticks/s), recorded to {outcome.path}")
     print_outcome(outcome)
-    if args.review and outcome.path is not None and Path(outcome.path).exists():
+    if args.review and outcome.metrics is None:  # nothing to review: no recording, or no control period in it
+        print(f"hil run: no review: no metrics from {outcome.path} (no control period with the plant's ground truth)", file=sys.stderr)
+    elif args.review:
         from hil.review.report import review
 
         written = review([outcome.path], html=True, progress=False)
@@ -336,6 +341,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # a failure nobody foresaw: still one line and a non-zero status
+        if os.environ.get("HIL_TRACEBACK"):
+            raise
+        print(f"hil {argv[0]}: FAILED: {type(exc).__name__}: {exc} (HIL_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

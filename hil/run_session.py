@@ -37,6 +37,7 @@ from hil.messages.heave_hil_pb2 import ArmReply, ArmRequest, Event, Health, Sess
 from hil.events import split_planned_kills
 from hil.scenario import load_scenario
 from hil.session_file import RecordingError, load_session
+from hil.prepare import heartbeat_of
 from hil.setup import build
 from hil.sim_session import period_of
 from hil.transport import keys
@@ -54,7 +55,9 @@ SERVICES = {  # service name -> module
     "controller": "services.controller",
     "plant": "services.plant_adapter",
 }
-READY_TIMEOUT_S = 30.0
+READY_TIMEOUT_S = 30.0  # a service neither ready nor showing progress for this long has stalled
+PREPARE_LIMIT_S = 600.0  # and none may take longer than this to become ready, progress or not
+PREPARING_SAY_EVERY_S = 5.0
 # A clean stop of a loaded 2-core host can take seconds; a hang is still killed. 6 s was overrun twice
 # in CI in the all-peer lockstep layout (the recorder once, the plant once; not reproduced locally).
 STOP_TIMEOUT_S = 10.0
@@ -75,10 +78,19 @@ class Child:
     process: subprocess.Popen
     stderr_tail: deque = field(default_factory=lambda: deque(maxlen=30))
     stopping: bool = False
+    inbox: queue.SimpleQueue | None = None  # gets ("preparing", (name, what)) per heartbeat line (hil.prepare)
+    progress_at: float = field(default_factory=time.monotonic)  # its start or its last heartbeat
 
     def pump(self) -> None:
         for line in self.process.stderr:
-            self.stderr_tail.append(line.rstrip("\n"))
+            line = line.rstrip("\n")
+            beat = heartbeat_of(line)
+            if beat is not None:
+                self.progress_at = time.monotonic()
+                if self.inbox is not None:
+                    self.inbox.put(("preparing", (self.name, beat[1])))
+                continue  # progress, not an error: kept out of the tail that explains a failure
+            self.stderr_tail.append(line)
 
 
 @dataclass
@@ -172,7 +184,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
             started.append(name)
             proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
-            child = children[name] = Child(name, proc)
+            child = children[name] = Child(name, proc, inbox=inbox)
             threading.Thread(target=child.pump, daemon=True).start()
             say(f"started {name} pid={proc.pid}")
 
@@ -183,7 +195,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                     c.stopping = True
                     failures.append(f"{c.name} exited with {code}: " + " | ".join(list(c.stderr_tail)[-3:]))
 
-        wait_until_ready(inbox, set(SERVICES), ready, events, failures, check_children)
+        wait_until_ready(inbox, set(SERVICES), ready, events, failures, check_children, say=say)
         say("all services ready")
         events_before_run = len(events)
 
@@ -256,24 +268,41 @@ def open_runner_node(session: str, endpoints: ZenohEndpoints, mode: str, inbox, 
 
 
 def wait_until_ready(inbox, expected: set[str], ready: set[str], events: list, failures: list[str], check,
-                     timeout_s: float = READY_TIMEOUT_S) -> None:
+                     timeout_s: float = READY_TIMEOUT_S, say=None, clock=time.monotonic) -> None:
     """Until every service of `expected` is in `ready` (filled from the inbox); SessionFailed otherwise.
 
-    check(): appends to `failures` when a participant is gone (a process exited, an agent said so).
+    A service fails to become ready only on a stall: `timeout_s` without being ready and without a
+    heartbeat of progress (("preparing", (service, what)) in the inbox: hil.prepare), or PREPARE_LIMIT_S
+    in all. check(): appends to `failures` when a participant is gone (a process exited, an agent said so).
     """
-    deadline = time.monotonic() + timeout_s
+    start = clock()
+    progress_at = dict.fromkeys(expected, start)
+    doing: dict[str, str] = {}
+    said_at: dict[str, float] = {}
     while not expected <= ready and not failures:
         check()
         try:
-            kind, item = inbox.get(timeout=max(0.0, min(0.2, deadline - time.monotonic())))
+            kind, item = inbox.get(timeout=0.2)
         except queue.Empty:
-            if time.monotonic() > deadline:
-                failures.append(f"not ready within {timeout_s:g} s: {', '.join(sorted(expected - ready))}")
-            continue
+            kind, item = None, None
+        now = clock()
         if kind == "ready":
             ready.add(item)
         elif kind == "event":
             events.append(item)
+        elif kind == "preparing":
+            service, what = item
+            progress_at[service], doing[service] = now, what
+            if say is not None and now - said_at.get(service, -1e9) >= PREPARING_SAY_EVERY_S:
+                said_at[service] = now
+                say(f"{service}: {what}")
+        for service in sorted(expected - ready):
+            stalled = now - progress_at.get(service, start) > timeout_s
+            if stalled or now - start > PREPARE_LIMIT_S:
+                what = f" (last seen {doing[service]})" if service in doing else ""
+                limit = (f"{timeout_s:g} s without progress" if stalled else f"{PREPARE_LIMIT_S:g} s")
+                failures.append(f"not ready within {limit}: {service}{what}")
+                break
     if failures:
         raise SessionFailed("; ".join(failures))
 
@@ -475,17 +504,18 @@ def _start_emulator(scenario: str, overrides: list[str], signing_key: str | None
     threading.Thread(target=child.pump, daemon=True).start()
     lines: queue.SimpleQueue = queue.SimpleQueue()
     threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout] + [lines.put(None)], daemon=True).start()
-    deadline = time.monotonic() + READY_TIMEOUT_S
     while True:
         try:
-            line = lines.get(timeout=max(0.01, deadline - time.monotonic()))
+            line = lines.get(timeout=0.2)
         except queue.Empty:
+            if time.monotonic() - child.progress_at < READY_TIMEOUT_S:  # still starting, or compiling (hil.prepare)
+                continue
             line = None
         if line is not None and line.startswith(EMULATOR_READY_PREFIX):
             break
         if line is None:
             _stop_all({"rig-emulator": child}, say, ["rig-emulator"])
-            why = " | ".join(list(child.stderr_tail)[-3:]) or f"not ready within {READY_TIMEOUT_S:.0f} s"
+            why = " | ".join(list(child.stderr_tail)[-3:]) or f"not ready within {READY_TIMEOUT_S:.0f} s without progress"
             raise SessionFailed(f"rig-emulator did not start: {why}")
     say(f"started rig-emulator pid={proc.pid} rig {rig} platform {platform}")
     if rt_priority:

@@ -133,6 +133,19 @@ def advance_plant(setup: SessionSetup, state: plant_model.PlantState, previous_u
                             dt_p, substeps)
 
 
+def warm_plant(setup: SessionSetup) -> None:
+    """The plant's and sensors' first calls (numba dispatch, its cache) before a session's clock runs.
+
+    Its own noise and state objects: the run's seeded streams are not touched."""
+    state = plant_model.initial_state(setup.plant_packed, setup.initial_q)
+    legs = pm.leg_lengths(setup.platform_geometry, pm.Pose())
+    zero_u = (0.0, 0.0, 0.0)
+    for _ in range(3):
+        sense_period(setup, make_noise(setup), 0.0, state, zero_u, True, 0.0, 0.0, legs)
+        advance_plant(setup, state, zero_u, zero_u, True, 0.0, 0.0, 1)
+        plant_model.truth(setup.plant_packed, state, 0.0)
+
+
 def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float], None] | None = None) -> SimResult:
     sc = setup.scenario
     unplayable = process_only_events(setup.loaded)

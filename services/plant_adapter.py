@@ -30,8 +30,9 @@ from hil.lockstep import (PHASE_ABORTED, PHASE_DONE, PHASE_START, Interrupted, L
                           TickJoin, tick_time_s)
 from hil.messages.heave_hil_pb2 import LoopTiming, PlatformState, SessionStart, Tick, ValveCommand
 from hil.plant import model as plant_model
+from hil.prepare import preparing
 from hil.session_file import VIZ_DECIMATION
-from hil.sim import advance_plant, make_noise, sense_period, transport_delay_steps
+from hil.sim import advance_plant, make_noise, sense_period, transport_delay_steps, warm_plant
 from hil.transport import keys
 from services._shell import SeqTracker, Service, main_of
 
@@ -229,7 +230,8 @@ def run(svc: Service) -> None:
         node.subscribe(node.key("start", "runner"), lambda r: box.put("session_start", SessionStart.FromString(r.payload)))
     node.queryable(node.key("arm"), plant.on_arm)
     node.liveliness_watch(keys.liveliness_key(svc.session, CONTROLLER), on_join, on_leave)
-    warm_up(svc.setup)  # lockstep too: a first call loading numba's cache (~1 s) would stall the first tick
+    with preparing(NAME, "compiling the plant's kernels"):  # lockstep too: a first call loading numba's cache
+        warm_plant(svc.setup)  # (~1 s) would stall the first tick; compiling them (a cold cache) takes ~15-30 s
     svc.declare_ready()
     if svc.time_mode == "lockstep":
         lockstep(svc, box, ticks)
@@ -337,21 +339,6 @@ def lockstep(svc: Service, box: Mailbox, ticks: LockstepRun) -> None:
             ticks.abort(detail)
             break
     svc.stop.wait()
-
-
-def warm_up(setup) -> None:
-    """The first calls of the plant and sensors (numba dispatch, caches) before the session runs.
-
-    Separate noise and state objects: the run's seeded streams are not touched."""
-    import platform_motion as pm
-
-    state = plant_model.initial_state(setup.plant_packed, setup.initial_q)
-    plat = pm.platform_state_at(setup.profile, setup.platform_geometry, 0.0)
-    for _ in range(3):
-        sense_period(setup, make_noise(setup), 0.0, state, safety.ZERO_U, True, plat.heave_m, plat.heave_accel_mps2,
-                     plat.leg_lengths_m)
-        advance_plant(setup, state, safety.ZERO_U, safety.ZERO_U, True, 0.0, 0.0, 1)
-        plant_model.truth(setup.plant_packed, state, 0.0)
 
 
 def wait_session_start(svc: Service, box: Mailbox, plant: Plant) -> tuple[int, int] | None:

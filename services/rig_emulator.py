@@ -33,6 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from hil.mavlink.dialect import parse_signing_key
     from hil.mavlink.emulator import RigEmulator
+    from hil.prepare import preparing
     from hil.scenario import load_scenario
     from hil.setup import build
 
@@ -60,7 +61,8 @@ def main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
-    emu.warm_up()
+    with preparing("rig-emulator", "compiling the plant's kernels"):  # said only past 2 s: a cold cache
+        emu.warm_up()
     platform = f" platform {args.platform_listen}" if args.platform_listen else ""
     print(f"ready rig-emulator {args.listen}{platform} deadman {args.deadman_ms:g} ms signing {'on' if key else 'off'}",
           flush=True)

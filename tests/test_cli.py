@@ -50,3 +50,35 @@ def test_recover_rewrites_a_torn_recording(tmp_path):
     assert r.returncode == 0, r.stderr
     with open(tmp_path / "fixed.mcap", "rb") as f:
         assert make_reader(f).get_summary() is not None
+
+
+def _without_messages(src, dst) -> None:
+    """The same recording's header, schemas, channels and metadata, and not one message."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        w = Writer(out)
+        w.start(profile="", library="test")
+        for sid, schema in summary.schemas.items():
+            w.register_schema(schema.name, schema.encoding, schema.data)
+        for cid, ch in summary.channels.items():
+            w.register_channel(ch.topic, ch.message_encoding, ch.schema_id, ch.metadata)
+        for md in reader.iter_metadata():
+            w.add_metadata(md.name, md.metadata)
+        w.finish()
+
+
+def test_a_recording_with_no_control_period_gets_one_line_from_metrics_and_review(tmp_path):
+    out = tmp_path / "a.mcap"
+    assert hil("sim", "paper-a", "--out", str(out), "--set", "duration_s=0.5", "--quiet").returncode == 0
+    empty = tmp_path / "empty.mcap"
+    _without_messages(out, empty)
+    for args in (("metrics", str(empty)), ("review", str(empty), "--out-dir", str(tmp_path / "rev"))):
+        r = hil(*args)
+        assert r.returncode != 0, (args, r.stdout)
+        assert "Traceback" not in r.stderr, r.stderr
+        lines = [line for line in r.stderr.splitlines() if line.strip()]
+        assert len(lines) == 1 and "control period" in lines[0], (args, r.stderr)

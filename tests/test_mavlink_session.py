@@ -112,8 +112,9 @@ def test_paper_c_through_mavlink_matches_the_simulated_backend(tmp_path, free_po
     assert len(actual) > 0.9 * DURATION_S / DT
     ref_heave = np.interp(actual["header.t"], ref["header.t"], ref["heave"])
     # At its reported time (TIMESYNC) the pose matches the reference to ~10 um (measured); a stalled generator
-    # leaves the platform on its last setpoint for the stall, hence a percentile. A frame error is ~0.1 m.
-    assert np.percentile(np.abs(np.asarray(actual["heave"]) - ref_heave), 95) < 0.001
+    # leaves the platform on its last setpoint for the stall (a busy CI host: 12 mm at the 95th percentile),
+    # hence the median. A frame error (NED's sign, a wrong axis) is ~0.1 m on most samples.
+    assert np.median(np.abs(np.asarray(actual["heave"]) - ref_heave)) < 0.001
     assert np.max(np.abs(actual["heave"])) > 0.14  # the 0.15 m heave really moved the platform
 
     check_stayed_armed(open_recording(sim_path), "simulated backend", not_armed_is_still, unexplained_safe)

@@ -24,7 +24,7 @@ from hil.mavlink import dialect, frames, ids
 from hil.mavlink import watchdog as wd
 from hil.plant import model as plant_model
 from hil.setup import SessionSetup
-from hil.sim import advance_plant, make_noise, sense_period
+from hil.sim import advance_plant, make_noise, sense_period, warm_plant
 
 
 @dataclass
@@ -215,13 +215,7 @@ class RigEmulator:
     # -- the loop ------------------------------------------------------------------------
     def warm_up(self) -> None:
         """The plant's and sensors' first calls (numba dispatch) before the clock runs; own noise/state."""
-        s = self.setup
-        state = plant_model.initial_state(s.plant_packed, s.initial_q)
-        for _ in range(3):
-            sense_period(s, make_noise(s), 0.0, state, wd.ZERO_U, True, 0.0, 0.0,
-                         pm.leg_lengths(s.platform_geometry, pm.Pose()))
-            advance_plant(s, state, wd.ZERO_U, wd.ZERO_U, True, 0.0, 0.0, 1)
-            plant_model.truth(s.plant_packed, state, 0.0)
+        warm_plant(self.setup)
 
     def run(self, stop: threading.Event, duration_s: float | None = None) -> EmulatorStats:
         s = self.setup
