@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-import hil.run_session as rs
+import hil.session.run as rs
 from benchmarks.proc import children_of, cpu_s, rss_kib
 from benchmarks.zenoh_floor import cores, measure_floor
 
@@ -136,14 +136,14 @@ DT_S = 0.005  # paper-c's control period (checked in main)
 
 
 def run_once(duration_s: float, loop_link: str, out: Path, probe: SessionProbe | None = None) -> rs.RunOutcome:
-    previous = rs._say
+    previous = rs.say_line
     if probe is not None:
-        rs._say = probe.say  # the runner's own lines, stamped here
+        rs.say_line = probe.say  # the runner's own lines, stamped here
     try:
         return rs.run_session(SCENARIO, [f"duration_s={duration_s}"], mode="lockstep", out=out,
                               verbose=probe is not None, loop_link=loop_link)
     finally:
-        rs._say = previous
+        rs.say_line = previous
 
 
 CPU_ORDER = ("plant", "controller", "platform", "recorder", "router", "runner", "total")
@@ -184,9 +184,6 @@ def speed(loop_links: list[str], duration_s: float, runs: int, floor_n: int) -> 
 
 def long_run(hours: float, loop_link: str, out: Path | None) -> None:
     duration_s = hours * 3600.0
-    # Every process checks the profile's envelope over the whole duration at start-up (~9 s per
-    # simulated hour here, five processes on two cores): give the services time to come up.
-    rs.READY_TIMEOUT_S = max(rs.READY_TIMEOUT_S, 60.0 + 60.0 * hours)
     probe = SessionProbe()
     with tempfile.TemporaryDirectory() as tmp:
         path = out or Path(tmp) / "long.mcap"
@@ -250,8 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--long-link", choices=tuple(FLOOR_FOR_LINK), default="router")
     p.add_argument("--long-out", type=Path, default=None, help="keep the long run's recording here")
     args = p.parse_args(argv)
-    from hil.scenario import load_scenario
-    from hil.setup import build
+    from hil.scenario.build import build
+    from hil.scenario.schema import load_scenario
 
     DT_S = build(load_scenario(SCENARIO)).control_dt_s
     info = cores()

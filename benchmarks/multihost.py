@@ -2,8 +2,8 @@
 
     python -m benchmarks.multihost [--duration-s 15] [--delays-ms 0 1 5] [--lockstep-s 10]   (root)
 
-Three namespaced hosts (hil.netns): ops (router, recorder, `hil up`), ctl (controller,
-platform), rig (plant adapter). The rig's link to the router goes through hil.delay_relay,
+Three namespaced hosts (hil.testing.netns): ops (router, recorder, `hil up`), ctl (controller,
+platform), rig (plant adapter). The rig's link to the router goes through hil.testing.delay_relay,
 which adds the delay to each direction of that link (a round trip gains 2 x delay). Each run
 is `hil up` of a generated manifest through the hosts' agents; the figures come from the
 recording (benchmarks.realtime_loop.loop_figures): command latency at the adapter (paired by
@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 from benchmarks.realtime_loop import loop_figures
-from hil import netns
+from hil.testing import netns
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -65,16 +65,16 @@ def run_one(net, tmp: Path, delay_ms: float, mode: str, duration_s: float) -> tu
     router = f"tcp/{ops}:7447"
     try:
         _start(net, "ops", [PY, "-m", "hil.transport.router", "--site", "lab", "--listen", router, "--lease-ms", "1000"], "ready ", procs)
-        _start(net, "rig", [PY, "-m", "hil.delay_relay", "--listen", f"{rig}:7448", "--to", f"{ops}:7447",
+        _start(net, "rig", [PY, "-m", "hil.testing.delay_relay", "--listen", f"{rig}:7448", "--to", f"{ops}:7447",
                             "--delay-ms", str(delay_ms)], "ready relay", procs)
         for host in ("ops", "ctl", "rig"):
             connect = f"tcp/{rig}:7448" if host == "rig" else router
-            _start(net, host, [PY, "-m", "hil.cli", "agent", "--host", host, "--connect", connect,
+            _start(net, host, [PY, "-m", "hil.cli.main", "agent", "--host", host, "--connect", connect,
                                "--log-dir", str(tmp / f"agent-{host}")], "ready agent", procs)
         out = tmp / f"bench-{mode}-{delay_ms:g}ms.mcap"
         manifest = tmp / "manifest.toml"
         _manifest(manifest, router, f"tcp/{rig}:7448", mode, duration_s, out)
-        done = subprocess.run(net.argv("ops", [PY, "-m", "hil.cli", "up", str(manifest)]), cwd=ROOT,
+        done = subprocess.run(net.argv("ops", [PY, "-m", "hil.cli.main", "up", str(manifest)]), cwd=ROOT,
                               capture_output=True, text=True, timeout=duration_s * 3 + 180)
         return done.returncode, done.stdout + done.stderr, out
     finally:

@@ -27,7 +27,7 @@ import numpy as np
 
 from benchmarks.zenoh_floor import cores, measure_floor
 from hil.recording.reader import open_recording
-from hil.run_session import run_session
+from hil.session.run import run_session
 
 TARGETS = {200.0: (0.001, 1.5e-3), 500.0: (0.01, None)}  # rate -> (miss fraction, p99 s)
 

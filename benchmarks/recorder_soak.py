@@ -29,7 +29,7 @@ from pathlib import Path
 import zenoh
 
 from benchmarks.proc import cpu_s, rss_kib
-from hil.fastpb import varint
+from hil.messages.fastpb import varint
 from hil.messages.heave_hil_pb2 import HeaderOnly, PlantState
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 from hil.transport.router import RouterProcess
@@ -51,7 +51,6 @@ def sample_payload_tail() -> bytes:
 def publish(endpoint: str, n: int, boot: str, express: bool) -> int:
     """Child process: n messages, header.seq 0 .. n-1, BLOCK; prints one JSON line when done."""
     from hil.messages.heave_hil_pb2 import Header
-
     from hil.transport.node import Node
 
     tail = sample_payload_tail()

@@ -5,7 +5,7 @@
 Figures, each the median of --runs runs in this process, the cases' runs interleaved (numba's compiles cached
 and loaded first):
 recording at the default rates (MCAP written by a child process) and metrics only (no MCAP, for sweeps),
-both played by the compiled loop (hil.sim_compiled), then both through the Python loop (hil.sim.run: what a
+both played by the compiled loop (hil.sim.compiled), then both through the Python loop (hil.sim.loop.run: what a
 session the compiled loop cannot play gets). Each with its wall time split: the compiled loop's into the
 precompute (platform states, references, noise), the compiled loop (whose plant kernel share is measured
 apart: the same periods' RK4 alone) and the recording; the Python loop's into plant, controller, sensors,
@@ -26,12 +26,13 @@ from numba import njit
 
 import crane_controller as cc
 from crane_controller import controller
-from hil import compiled_controller, sim_compiled
 from hil.plant import dynamics as dyn
 from hil.plant import model as plant_model
-from hil.scenario import load_scenario
-from hil.setup import build
-from hil.sim_session import simulate
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
+from hil.sim import compiled as sim_compiled
+from hil.sim import compiled_controller
+from hil.sim.session import simulate
 
 
 def rtf_runs(scenario: str, cases: tuple, runs: int) -> list[dict]:
@@ -51,7 +52,7 @@ def rtf_runs(scenario: str, cases: tuple, runs: int) -> list[dict]:
              "simulated_s": loaded.scenario.duration_s} for f, t in zip(factors, timings)]
 
 
-@njit  # not cached: numba's cache would not see a change in the kernel it compiles in (hil.sim_compiled)
+@njit  # not cached: numba's cache would not see a change in the kernel it compiles in (hil.sim.compiled)
 def _plant_periods(x, u, base, params, dt_s, substeps, n):
     for k in range(n):
         dyn.advance_moving(x, u, True, base[k], base[k + 1], params, dt_s, substeps)

@@ -23,7 +23,7 @@ import numpy as np
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
-import hil.run_session as rs  # noqa: E402
+import hil.session.run as rs  # noqa: E402
 from hil.recording.reader import open_recording  # noqa: E402
 
 SCENARIO = "paper-c"

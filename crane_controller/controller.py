@@ -3,7 +3,7 @@
     step(design, state, inputs) -> (state, ControllerOutput)
 
 Pure: no I/O, no clock; time arrives in the inputs. The hot path is plain floats, and step_on (all of
-step but the move's reference) compiles under numba as it is (hil.compiled_controller).
+step but the move's reference) compiles under numba as it is (hil.sim.compiled_controller).
 """
 from __future__ import annotations
 
@@ -13,9 +13,21 @@ from typing import NamedTuple
 
 from . import actuator, kinematics, redundancy, swing
 from .cylinders import cylinder_arms, cylinder_extensions
-from .estimator import ESTIMATE_UNSTARTED, EstimatorGains, PendulumEstimate, estimate_step
+from .estimator import (
+    ESTIMATE_UNSTARTED,
+    EstimatorGains,
+    PendulumEstimate,
+    estimate_step,
+)
 from .model import NominalModel
-from .trajectory import MinimumJerkMove, SwingFreeMove, ToolReference, TrackingLoop, hold, swing_free
+from .trajectory import (
+    MinimumJerkMove,
+    SwingFreeMove,
+    ToolReference,
+    TrackingLoop,
+    hold,
+    swing_free,
+)
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,9 @@ Keys of the sea (``amplitude_m``, ``frequency_hz``, ``components``, ``hs_m``, ``
 the RAO's frequencies and periods, a record's times and heave) describe the full-scale
 motion when ``scale`` > 1; ``ramp_s``, ``duration_s`` and ``start_s`` are always platform
 (model-scale) times, because they describe the session. A key that does not apply to the
-kind is an error, never ignored (``hil.profile_cli.load_profile_spec`` loads a table strictly,
+kind is an error, never ignored (``hil.scenario.profile_files.load_profile_spec`` loads a table strictly,
 naming the file and key). ``kind = "mcap"`` needs a loader from the I/O shell
-(``hil.profile_cli.load_mcap_record``): this package reads no MCAP.
+(``hil.scenario.profile_files.load_mcap_record``): this package reads no MCAP.
 
 ``check_motion`` samples any built profile (with its roll/pitch, if it has them) and checks
 every DOF and every Stewart leg's stroke through the inverse kinematics (``check_series``).
@@ -36,9 +36,21 @@ from typing import Callable, Literal
 
 import numpy as np
 
-from platform_motion.envelope import Envelope, EnvelopeViolation, check_series, sample_times
+from platform_motion.envelope import (
+    Envelope,
+    EnvelopeViolation,
+    check_series,
+    sample_times,
+)
 from platform_motion.pose import DOF_NAMES
-from platform_motion.profiles import HeaveProfile, MultiSineHeave, ProfileError, SineHeave, TiltedSine, pose_sample_of
+from platform_motion.profiles import (
+    HeaveProfile,
+    MultiSineHeave,
+    ProfileError,
+    SineHeave,
+    TiltedSine,
+    pose_sample_of,
+)
 from platform_motion.recorded import MotionRecord, RecordedMotion, load_motion_csv
 from platform_motion.sea_state import (
     DEFAULT_BAND_RATIO,
@@ -218,7 +230,7 @@ def _build_motion(spec: ProfileSpec, base_dir: str | Path, mcap_loader: McapLoad
         record = load_motion_csv(path)
     else:
         if mcap_loader is None:
-            raise ProfileError("kind 'mcap' needs an MCAP loader (hil.profile_cli.load_mcap_record)")
+            raise ProfileError("kind 'mcap' needs an MCAP loader (hil.scenario.profile_files.load_mcap_record)")
         record = mcap_loader(path, spec.topic, spec.field, spec.attitude)
     return RecordedMotion(record.froude_scaled(n), ramp_s=spec.ramp_s, duration_s=duration_s)
 

@@ -10,7 +10,7 @@ the record does at its ends. Froude scaling 1:N: lengths / N, times / sqrt(N), a
 CSV format (``parse_motion_csv``): a header row, then numbers; columns ``t`` (s), ``z``
 (m) and optionally ``roll``, ``pitch`` (rad), or ``roll_deg``, ``pitch_deg``. Aliases:
 ``t_s``, ``z_m``/``heave``/``heave_m``, ``roll_rad``, ``pitch_rad``. Extra columns are ignored.
-Lines starting with ``#`` are comments. MCAP recordings are read in ``hil.profile_cli``
+Lines starting with ``#`` are comments. MCAP recordings are read in ``hil.scenario.profile_files``
 (the I/O shell) and handed over as a ``MotionRecord``.
 """
 
@@ -25,7 +25,13 @@ from dataclasses import KW_ONLY, dataclass
 import numpy as np
 
 from platform_motion.pose import Pose, PoseAcceleration, PoseVelocity
-from platform_motion.profiles import HeaveSample, PoseSample, ProfileError, fade_window, windowed
+from platform_motion.profiles import (
+    HeaveSample,
+    PoseSample,
+    ProfileError,
+    fade_window,
+    windowed,
+)
 from platform_motion.sea_state import check_scale
 
 _ALIASES = {

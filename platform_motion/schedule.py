@@ -5,7 +5,7 @@ motion so far into the new profile (started at ``at_s``) over ``fade_s`` (``cros
 no step in position, rate or acceleration), or, for a stop, into rest at neutral. Switches come
 in increasing time; ``plan_switch`` validates a new one against the envelope from its start to the
 session's end before anything moves. The runtime that receives injections is elsewhere
-(services.platform_generator); ``hil.setup`` composes a scenario's [[events]] the same way.
+(services.platform_generator); ``hil.scenario.build`` composes a scenario's [[events]] the same way.
 """
 
 from __future__ import annotations
@@ -15,7 +15,12 @@ import math
 from dataclasses import dataclass
 
 from platform_motion.crossfade import CrossFade
-from platform_motion.envelope import Envelope, EnvelopeError, EnvelopeViolation, check_series
+from platform_motion.envelope import (
+    Envelope,
+    EnvelopeError,
+    EnvelopeViolation,
+    check_series,
+)
 from platform_motion.profiles import HeaveProfile, NeutralHeave, pose_sample_of
 from platform_motion.stewart import StewartGeometry
 

@@ -1,7 +1,7 @@
 """The platform generator's side of `hil inject`: the session's motion schedule, shared by the loop
 (which reads it for every state) and the ``platform/inject`` queryable (which extends it).
 
-A request is parsed strictly (``hil.profile_cli.load_profile_spec``), built, then planned with
+A request is parsed strictly (``hil.scenario.profile_files.load_profile_spec``), built, then planned with
 ``platform_motion.schedule.plan_switch``: checked against the envelope from its tick to the
 session's end while the loop goes on, and installed only if the loop has not yet sent that tick
 (else planned again from where it is now; for an explicit ``at_s`` that may be a refusal: too late).
@@ -16,8 +16,8 @@ import tomllib
 
 import platform_motion as pm
 from hil.config import ConfigError
-from hil.events import STOP_FADE_S, spec_json, spec_name
 from hil.messages.heave_hil_pb2 import InjectReply, InjectRequest
+from hil.scenario.events import STOP_FADE_S, spec_json, spec_name
 from platform_motion.profile_spec import build_profile
 from platform_motion.schedule import MotionSchedule, SwitchRefused, plan_switch
 
@@ -31,7 +31,7 @@ class InjectRefused(ValueError):
 
 def parse_request(req: InjectRequest) -> tuple[pm.HeaveProfile | None, str, float, str]:
     """(profile or None for a stop, name, fade_s, the spec as JSON) from a request, or InjectRefused."""
-    from hil.profile_cli import load_mcap_record, load_profile_spec
+    from hil.scenario.profile_files import load_mcap_record, load_profile_spec
 
     if not (math.isfinite(req.fade_s) and req.fade_s >= 0.0):
         raise InjectRefused(f"fade_s {req.fade_s!r}: expected a finite number of seconds >= 0")

@@ -21,13 +21,14 @@ import time
 import uuid
 from dataclasses import dataclass, field
 
-from hil import codec, events
-from hil.faults import StreamFaults, describe_stream_fault
-from hil.lockstep import Timeouts
+from hil.messages import codec
 from hil.messages.heave_hil_pb2 import Header, HeaderOnly, Health, ValveCommand
-from hil.scenario import EventSpec
-from hil.scenario import load_scenario
-from hil.setup import SessionSetup, build
+from hil.plant.faults import StreamFaults, describe_stream_fault
+from hil.scenario import events
+from hil.scenario.build import SessionSetup, build
+from hil.scenario.schema import EventSpec, load_scenario
+from hil.session.heartbeat import preparing
+from hil.session.lockstep import Timeouts
 from hil.transport import keys
 from hil.transport.config import add_common_flags, endpoints_from_args
 from hil.transport.node import Node
@@ -67,7 +68,7 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="paper-c", help="shipped scenario name or TOML file")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     p.add_argument("--tick-timeout-s", type=float, default=2.0,
-                   help="lockstep: the base wait for a tick's input before an alarm (see hil.lockstep.Timeouts)")
+                   help="lockstep: the base wait for a tick's input before an alarm (see hil.session.lockstep.Timeouts)")
     p.add_argument("--t0-ns", type=int, default=None,
                    help="real-time: Unix ns of session time 0 (shared by every service of the session)")
     p.add_argument("--out", default=None, help="recorder: the MCAP file to write")
@@ -125,7 +126,8 @@ class Service:
         self.name = name
         self.args = args
         self.loaded = load_scenario(args.scenario, args.set)
-        self.setup: SessionSetup = build(self.loaded)
+        with preparing(name, "building the session's setup (envelope checks over the whole duration)"):
+            self.setup: SessionSetup = build(self.loaded)  # ~9 s per simulated hour here
         self.session = args.session
         self.time_mode = args.time_mode
         self.timeouts = Timeouts(args.tick_timeout_s)
@@ -144,7 +146,7 @@ class Service:
         self.now_s = 0.0  # session time of the loop (for headers of health/events)
         self.period_s = self.setup.control_dt_s
         self._threads: list[threading.Thread] = []
-        self.mailboxes: list = []  # hil.lockstep.Mailbox objects a shutdown must wake
+        self.mailboxes: list = []  # hil.session.lockstep.Mailbox objects a shutdown must wake
         kill_tick = events.kill_tick(self.loaded, name, self.period_s)
         self._kill_at_s = None if kill_tick is None else kill_tick * self.period_s
 
@@ -200,7 +202,7 @@ class Service:
         return codec.header(t_s, seq, self.boot, self.clock_ns())
 
     def header_msg(self, t_s: float, seq: int) -> Header:
-        """A Header message, for messages built here rather than in hil.codec (Tick, Health)."""
+        """A Header message, for messages built here rather than in hil.messages.codec (Tick, Health)."""
         return Header(t=t_s, seq=seq, boot=self.boot, publish_time_ns=self.clock_ns())
 
     def event(self, kind: str, detail: str, t_s: float | None = None) -> None:
@@ -229,7 +231,7 @@ class Service:
             os.kill(os.getpid(), signal.SIGKILL)
 
     def publisher_with_faults(self, publisher, stream: str):
-        """`publisher`, or a wrapper playing the scenario's faults on `stream` (hil.faults.StreamFaults)."""
+        """`publisher`, or a wrapper playing the scenario's faults on `stream` (hil.plant.faults.StreamFaults)."""
         faults = StreamFaults(self.setup.scenario.events, stream, self.period_s, self.setup.scenario.seed,
                               lockstep=self.time_mode == "lockstep")
         return FaultyPublisher(self, publisher, faults, stream) if faults else publisher
@@ -328,10 +330,23 @@ class SeqTracker:
 CLOSE_TIMEOUT_S = 1.5
 
 
-def main_of(name: str, description: str, run) -> None:
-    """`python -m services.<name>`: parse, open, run until SIGTERM, close; exit 0 on a clean stop."""
+def main_of(name: str, description: str, run, *, module: str | None = None, add_flags=None, validate=None,
+            argv: list[str] | None = None) -> None:
+    """`python -m services.<module>`: parse, open, run until SIGTERM, close; exit 0 on a clean stop.
+
+    add_flags(parser): a service's own flags; validate(args): a ValueError naming a bad flag, said in one
+    line with exit status 2 before anything opens."""
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr, format=f"{name}: %(levelname)s %(message)s")
-    args = parser(f"services.{name}", description).parse_args()
+    p = parser(f"services.{module or name}", description)
+    if add_flags is not None:
+        add_flags(p)
+    args = p.parse_args(argv)
+    if validate is not None:
+        try:
+            validate(args)
+        except ValueError as exc:
+            print(f"{name}: {exc}", file=sys.stderr, flush=True)
+            sys.exit(2)
     service = Service(name, args)
     service.open()
     try:

@@ -1,7 +1,7 @@
 """Crane controller: `python -m services.controller ...`.
 
 Subscribes plant/measurement and platform/state; for each measurement k calls
-`crane_controller.step` on exactly what `hil sim` would give it (hil.sim.controller_inputs)
+`crane_controller.step` on exactly what `hil sim` would give it (hil.sim.loop.controller_inputs)
 and publishes controller/command k (measurement_seq = k) and controller/status k. When a
 measurement shows the adapter newly ARMED, the integrators are reset first (the adapter's
 arm "flag"). Lockstep: answers in the Zenoh callback that completes measurement k + platform k
@@ -18,43 +18,33 @@ import threading
 import time
 
 import crane_controller as cc
+from crane_controller import workspace
 from crane_controller.trajectory import MinimumJerkMove
-from hil import codec, events, workspace
-from hil.fastpb import fixed_reader
-from hil.lockstep import (PHASE_START, Interrupted, LockstepTimeout, Mailbox, TICK_STREAM, TickJoin, tick_time_s,
-                          wait_for_start)
-from hil.messages.heave_hil_pb2 import PlantMeasurement, PlatformState, Setpoint, SetpointReply, Tick
-from hil.plant.sensors import Measurement
-from hil.sim import controller_inputs
+from hil.messages import codec
+from hil.messages.heave_hil_pb2 import (
+    PlantMeasurement,
+    PlatformState,
+    Setpoint,
+    SetpointReply,
+    Tick,
+)
+from hil.scenario import events
+from hil.session.lockstep import (
+    PHASE_START,
+    TICK_STREAM,
+    Interrupted,
+    LockstepTimeout,
+    Mailbox,
+    TickJoin,
+    tick_time_s,
+    wait_for_start,
+)
+from hil.sim.loop import controller_inputs
 from hil.transport import keys
 from services._shell import SeqTracker, Service, main_of
 
 NAME = "controller"
 log = logging.getLogger("services")
-
-
-def measurement_of(msg: PlantMeasurement) -> Measurement:
-    """The named measurement a PlantMeasurement carries (no MRU field on the wire: NaN)."""
-    return Measurement(
-        t_s=msg.header.t, encoder_counts=tuple(msg.encoder_counts), joint_angles_rad=tuple(msg.joint_angle),
-        telescope_m=msg.telescope_position, gyro_radps=msg.pendulum_gyro_rate,
-        specific_force_mps2=tuple(msg.pendulum_specific_force), piston_pressure_Pa=tuple(msg.p_piston),
-        leg_lengths_m=tuple(msg.platform_leg_length), mru_heave_m=math.nan,
-    )
-
-
-# The doubles of a measurement as hil.codec lays them out (joint_angle 2, telescope, gyro, specific force 2,
-# p_piston 3, leg lengths 6): one struct read instead of five repeated-field copies (~2 against ~4 us).
-_measurement_doubles = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3,
-                                    platform_leg_length=6)
-
-
-def measurement_from(msg: PlantMeasurement, payload: bytes) -> Measurement:
-    """measurement_of(msg), read from the payload's fixed block when it has hil.codec's layout."""
-    d = _measurement_doubles(payload)
-    if d is None:  # another writer's layout (a fault's re-stamped payload, a foreign tool): the generic path
-        return measurement_of(msg)
-    return Measurement(msg.header.t, tuple(msg.encoder_counts), d[0:2], d[2], d[3], d[4:6], d[6:9], d[9:15], math.nan)
 
 
 class Controller:
@@ -110,7 +100,7 @@ class Controller:
         """First calls of the control law (caches, dispatch) on a throw-away state, before readiness."""
         import platform_motion as pm
         from hil.plant import model as plant_model
-        from hil.sim import make_noise, sense_period
+        from hil.sim.loop import make_noise, sense_period
 
         s = self.svc.setup
         plat = pm.platform_state_at(s.profile, s.platform_geometry, 0.0)
@@ -132,7 +122,7 @@ class Controller:
 
     def inputs_of(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None):
         """The step's inputs for measurement `meas` (its doubles read from `payload` when given) and `plat`."""
-        sensed = measurement_of(meas) if payload is None else measurement_from(meas, payload)
+        sensed = codec.measurement_of(meas) if payload is None else codec.measurement_from(meas, payload)
         return controller_inputs(self.svc.setup, meas.header.seq, meas.header.t, sensed, plat.heave_rate,
                                  plat.heave_accel)
 

@@ -3,7 +3,7 @@
 Publishes `platform/state` (and `viz/platform` at 1/10 of the rate) from
 `platform_motion.platform_state_at(profile, geometry, t)`. Lockstep: states 0 .. PLATFORM_LEAD-1
 on the start tick, state k + PLATFORM_LEAD on plant/measurement k (ahead of the loop, see
-hil.lockstep). Real-time: at the control rate on the wall clock from --t0-ns. With
+hil.session.lockstep). Real-time: at the control rate on the wall clock from --t0-ns. With
 --platform-rig udp:HOST:PORT (real time only) each state also goes to the Stewart platform's
 controller over MAVLink and its reported pose comes back on platform/actual (hil.mavlink.platform_output).
 """
@@ -12,11 +12,21 @@ from __future__ import annotations
 import time
 
 import platform_motion as pm
-from hil import codec
-from hil.lockstep import (PHASE_START, PLATFORM_LEAD, Interrupted, LockstepTimeout, Mailbox, TICK_STREAM, TickJoin,
-                          platform_time_s, tick_time_s, wait_for_start)
+from hil.messages import codec
 from hil.messages.heave_hil_pb2 import HeaderOnly, SessionStart, Tick
-from hil.session_file import VIZ_DECIMATION
+from hil.recording.session_file import VIZ_DECIMATION
+from hil.session.lockstep import (
+    PHASE_START,
+    PLATFORM_LEAD,
+    TICK_STREAM,
+    Interrupted,
+    LockstepTimeout,
+    Mailbox,
+    TickJoin,
+    platform_time_s,
+    tick_time_s,
+    wait_for_start,
+)
 from hil.transport import keys
 from services._inject import Injections
 from services._shell import SeqTracker, Service, main_of
@@ -182,7 +192,9 @@ def real_time(svc: Service, plat: Platform, box: Mailbox) -> None:
 
 
 if __name__ == "__main__":
-    from hil.mavlink.platform_output import split_hardware_flags  # --platform-rig udp:HOST:PORT (docs/rig-interface.md)
+    from hil.mavlink.platform_output import (
+        split_hardware_flags,  # --platform-rig udp:HOST:PORT (docs/rig-interface.md)
+    )
 
     flags = split_hardware_flags()
     main_of(NAME, "Stewart-platform motion generator", lambda svc: run(svc, flags))

@@ -9,7 +9,7 @@ wait until the last tick's messages are in the file.
 Times (docs/recording-sync.md): MCAP log_time = receive time on this recorder's clock;
 publish_time = header.publish_time_ns minus the sender's clock offset, so every stamp in the file
 is on this clock (the raw sender time stays in the header); sequence = header.seq. Each second
-the recorder ping-pongs every live service's clock queryable (`hil.clock_sync`), keeps the
+the recorder ping-pongs every live service's clock queryable (`hil.transport.clock_sync`), keeps the
 min-round-trip offset of a window per sender run (header.boot), publishes it on
 ``recorder/clock_sync`` and raises a ``clock_alarm`` event when its uncertainty passes
 ``--clock-alarm-ms``. A sender's first messages wait (at most PENDING_LIMIT_S) for its first
@@ -31,13 +31,28 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hil.messages import EventKind
-from hil.messages.heave_hil_pb2 import (ClockDiagnostic, Event, Header, Health, HeaderOnly, LoopTiming, PlatformState,
-                                        RecorderStatus, RecordingLoss, SessionStart, Tick)
+from hil.messages.heave_hil_pb2 import (
+    ClockDiagnostic,
+    Header,
+    HeaderOnly,
+    Health,
+    LoopTiming,
+    PlatformState,
+    RecorderStatus,
+    RecordingLoss,
+    SessionStart,
+    Tick,
+)
 from hil.recording.clock_table import ClockTable, RoundResult
 from hil.recording.seq_ledger import Arrival, Gap, SeqLedger
+from hil.recording.session_file import (
+    METADATA_NAME,
+    STREAM_TYPES,
+    session_metadata,
+    topic,
+)
 from hil.recording.writer import McapRecorder
-from hil.session_file import METADATA_NAME, STREAM_TYPES, session_metadata, topic
-from hil.sim_session import resolved_config
+from hil.sim.session import resolved_config
 from hil.transport import keys
 from services._shell import Service, main_of
 

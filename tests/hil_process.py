@@ -1,4 +1,4 @@
-"""A `python -m hil.cli ...` child process whose stdout lines tests wait on (no tests here)."""
+"""A `python -m hil.cli.main ...` child process whose stdout lines tests wait on (no tests here)."""
 from __future__ import annotations
 
 import queue
@@ -66,7 +66,7 @@ class HilProcess(LineProcess):
     """`hil ARGS...` in the background."""
 
     def __init__(self, *args: str):
-        super().__init__([sys.executable, "-m", "hil.cli", *args])
+        super().__init__([sys.executable, "-m", "hil.cli.main", *args])
 
 
 def hil_in_process(*args: str) -> subprocess.CompletedProcess:
@@ -75,7 +75,7 @@ def hil_in_process(*args: str) -> subprocess.CompletedProcess:
     import contextlib
     import io
 
-    from hil import cli
+    from hil.cli import main as cli
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

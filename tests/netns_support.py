@@ -1,7 +1,7 @@
 """Hosts in network namespaces for the multi-host tests (no tests here).
 
 `lab_module` fixture: three hosts (ops, ctl, rig) in namespaces of their own, with addresses on
-a private /24, veth links and a bridge (hil.netns), made once per test module; a module's own
+a private /24, veth links and a bridge (hil.testing.netns), made once per test module; a module's own
 fixture starts the router on ops and an agent on each host once, and its tests share them, each
 with a session (and manifest, recording) of its own name. What a test starts itself (`Lab.run`
 inside the test) is stopped when that test ends; everything is removed at the module's
@@ -15,9 +15,9 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from hil import netns
 from hil_process import ROOT, LineProcess
+
+from hil.testing import netns
 
 PY = sys.executable
 HOSTS = ("ops", "ctl", "rig")
@@ -89,7 +89,7 @@ class Lab:
     def start_agents(self, configs: dict[str, str] | None = None) -> list[Proc]:
         agents = []
         for host in HOSTS:
-            argv = [PY, "-m", "hil.cli", "agent", "--host", host, "--connect", self.endpoint(),
+            argv = [PY, "-m", "hil.cli.main", "agent", "--host", host, "--connect", self.endpoint(),
                     "--log-dir", str(self.tmp / f"agent-{host}")]
             if configs and host in configs:
                 argv += ["--zenoh-config", configs[host]]
@@ -124,7 +124,7 @@ class Lab:
 
     def hil(self, host: str, *args: str) -> Proc:
         """`hil ARGS` on a host (e.g. `hil up MANIFEST` on ops)."""
-        return self.run(host, [PY, "-m", "hil.cli", *args])
+        return self.run(host, [PY, "-m", "hil.cli.main", *args])
 
     def close(self) -> None:
         for proc in reversed(self.procs):

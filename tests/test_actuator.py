@@ -27,7 +27,7 @@ from crane_controller.cylinders import (
     moment_arm,
 )
 from hil.plant.params import load_rig
-from hil.setup import nominal_model
+from hil.scenario.build import nominal_model
 
 MODEL = nominal_model(load_rig())
 HYD = MODEL.hydraulics

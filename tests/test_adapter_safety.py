@@ -5,8 +5,16 @@ import math
 
 import pytest
 
-from hil.adapter_safety import (
-    INITIAL, ZERO_U, ArmState, CommandIn, OperatorRequest, SafetyConfig, SafetyInputs, SafetyState, step,
+from hil.safety.state_machine import (
+    INITIAL,
+    ZERO_U,
+    ArmState,
+    CommandIn,
+    OperatorRequest,
+    SafetyConfig,
+    SafetyInputs,
+    SafetyState,
+    step,
 )
 
 DT = 0.005
@@ -185,7 +193,7 @@ def test_external_fault_goes_safe():
     ("launch", True, None, "action 'launch': expected arm, disarm or estop"),
 ])
 def test_operator_requests_are_accepted_or_refused_with_a_reason(action, alive, expected, why):
-    from hil.adapter_safety import accept_operator_request
+    from hil.safety.state_machine import accept_operator_request
 
     request, refusal = accept_operator_request(action, alive)
     assert (None if request is None else str(request)) == expected and refusal == why

@@ -9,7 +9,7 @@ from mcap.reader import make_reader
 
 
 def hil(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    return subprocess.run([sys.executable, "-m", "hil.cli.main", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
 def test_sim_writes_recording_and_metrics(tmp_path):

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.clock_sync import Exchange, OffsetWindow, UncertaintyAlarm, best_of
 from hil.recording.clock_table import ClockTable
 from hil.recording.seq_ledger import Arrival, SeqLedger
+from hil.transport.clock_sync import Exchange, OffsetWindow, UncertaintyAlarm, best_of
 from services._shell import fake_clock_offset_ns
 
 MS = 1_000_000

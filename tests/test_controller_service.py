@@ -6,11 +6,16 @@ from types import SimpleNamespace
 
 import pytest
 
-from hil import codec
-from hil.messages import ControllerStatus, PlantMeasurement, PlatformState, ValveCommand
+from hil.messages import (
+    ControllerStatus,
+    PlantMeasurement,
+    PlatformState,
+    ValveCommand,
+    codec,
+)
 from hil.plant.sensors import Measurement
-from hil.scenario import load_scenario
-from hil.setup import build
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
 from services import controller as ctl_mod
 
 
@@ -68,10 +73,10 @@ def test_the_fast_read_gives_the_generic_measurement(setup):
     dt = setup[1].control_dt_s
     payload = measurement_payload(3, dt)
     msg = PlantMeasurement.FromString(payload)
-    assert ctl_mod.measurement_from(msg, payload)[:-1] == ctl_mod.measurement_of(msg)[:-1]
+    assert codec.measurement_from(msg, payload)[:-1] == codec.measurement_of(msg)[:-1]
     # another writer's layout (upb's own order) falls back to the generated class
     other = msg.SerializeToString()
-    assert ctl_mod.measurement_from(msg, other)[:-1] == ctl_mod.measurement_of(msg)[:-1]
+    assert codec.measurement_from(msg, other)[:-1] == codec.measurement_of(msg)[:-1]
 
 
 def test_the_fast_and_generic_paths_answer_alike(setup):

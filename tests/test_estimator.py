@@ -9,10 +9,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from crane_controller import ControllerParams
-from crane_controller.estimator import ESTIMATE_UNSTARTED, PendulumEstimate, estimate_step
+from crane_controller.estimator import (
+    ESTIMATE_UNSTARTED,
+    PendulumEstimate,
+    estimate_step,
+)
 from crane_controller.model import GRAVITY_MPS2
 from hil.plant.params import load_rig
-from hil.setup import nominal_model
+from hil.scenario.build import nominal_model
 
 MODEL = nominal_model(load_rig())
 PAYLOAD = MODEL.payload

@@ -7,9 +7,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil import codec
-from hil.fastpb import EncoderShapeError, encoder, fixed_reader, varint
-from hil.messages import ControllerStatus, Header, PlantMeasurement, PlantState, PlatformState, ValveCommand
+from hil.messages import (
+    ControllerStatus,
+    Header,
+    PlantMeasurement,
+    PlantState,
+    PlatformState,
+    ValveCommand,
+    codec,
+)
+from hil.messages.fastpb import EncoderShapeError, encoder, fixed_reader, varint
 from hil.plant.sensors import Measurement
 
 floats = st.floats(allow_nan=False, allow_infinity=False, width=64)

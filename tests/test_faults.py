@@ -14,13 +14,19 @@ import time
 import numpy as np
 import pytest
 import zenoh
+from test_realtime_support import (
+    ROOT,
+    Session,
+    not_armed_is_still,
+    segments,
+    sessions,  # noqa: F401  (fixture)
+    unexplained_safe,
+)
 
 from hil.messages.heave_hil_pb2 import ValveCommand
 from hil.recording.reader import open_recording
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 from hil.transport.qos import publisher_qos
-from test_realtime_support import sessions  # noqa: F401  (fixture)
-from test_realtime_support import ROOT, Session, not_armed_is_still, segments, unexplained_safe
 
 pytestmark = pytest.mark.slow
 
@@ -92,7 +98,7 @@ def test_kill_9_of_a_service_leaves_a_recording_that_shows_it(tmp_path, free_por
     if victim == "recorder":
         torn = open_recording(out)
         assert torn.truncated and len(torn.stream("hil/local/plant/state")) > 100  # readable up to the last flush
-        r = subprocess.run([sys.executable, "-m", "hil.cli", "recover", str(out), "--out", str(tmp_path / "fixed.mcap")],
+        r = subprocess.run([sys.executable, "-m", "hil.cli.main", "recover", str(out), "--out", str(tmp_path / "fixed.mcap")],
                            cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
         fixed = open_recording(tmp_path / "fixed.mcap")

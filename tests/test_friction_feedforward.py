@@ -6,10 +6,14 @@ import dataclasses
 import pytest
 
 import crane_controller as cc
-from crane_controller.actuator import friction_compression_velocity, friction_force, valve_feedforward
+from crane_controller.actuator import (
+    friction_compression_velocity,
+    friction_force,
+    valve_feedforward,
+)
 from crane_controller.cylinders import cylinder_extensions
-from hil.scenario import load_scenario
-from hil.setup import build
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
 
 
 def _run(friction_compensation: bool, periods: int = 80):

@@ -14,18 +14,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hil_process import ROOT, HilProcess, hil_in_process
 
 import platform_motion as pm
 from hil.config import ConfigError
-from hil.faults import SensorFaults, StreamFaults
+from hil.plant.faults import SensorFaults, StreamFaults
 from hil.recording.reader import open_recording
-from hil.scenario import EventSpec, load_scenario
-from hil.setup import build
-from hil.sim_session import simulate
+from hil.scenario.build import build
+from hil.scenario.schema import EventSpec, load_scenario
+from hil.sim.session import simulate
 from platform_motion.profiles import pose_sample_of
 from platform_motion.schedule import MotionSchedule, SwitchRefused, plan_switch
-from hil_process import ROOT, HilProcess, hil_in_process
-
 
 DT = 0.005
 SINE = pm.SineHeave(0.15, 0.2, ramp_in_s=5.0)
@@ -215,7 +214,7 @@ def test_a_dropout_sends_nothing_in_real_time_and_holds_the_last_sample_in_locks
 # -- processes: `hil inject` during a lockstep run, and the link faults -----------------------------
 
 def hil(*args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "hil.cli.main", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout_s)
 
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from crane_controller.kinematics import jacobian, tool_point, tool_velocity
 from hil.plant.params import load_rig
-from hil.setup import nominal_model
+from hil.scenario.build import nominal_model
 
 MODEL = nominal_model(load_rig())
 GEOM = MODEL.geometry

@@ -6,11 +6,18 @@ import random
 import pytest
 
 from hil.config import ConfigError
-from hil.delay_relay import delivery_time_s
 from hil.launch import protocol as proto
 from hil.launch.manifest import load_manifest, parse_manifest
-from hil.launch.policy import (PolicyError, RestartPolicy, effective_policy, restarted_out, service_argv,
-                               should_restart, start_levels)
+from hil.launch.policy import (
+    PolicyError,
+    RestartPolicy,
+    effective_policy,
+    restarted_out,
+    service_argv,
+    should_restart,
+    start_levels,
+)
+from hil.testing.delay_relay import delivery_time_s
 
 GOOD = {
     "session": {"name": "lab", "time_mode": "lockstep"},

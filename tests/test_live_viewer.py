@@ -1,4 +1,4 @@
-"""The live viewer (hil.live_viewer): `hil run --viewer out.rrd` and the logger's decimation and drop counts.
+"""The live viewer (hil.playback.live_viewer): `hil run --viewer out.rrd` and the logger's decimation and drop counts.
 
 The lockstep session of this module also checks that a `hil run` recording replays to 0 with
 `hil replay --controller` (one session, two checks: sessions are the slow part).
@@ -13,10 +13,10 @@ import pytest
 
 os.environ["RERUN_ANALYTICS"] = "0"  # before rerun is imported anywhere in this process
 
-from hil import cli  # noqa: E402
-from hil.codec import header, plant_state  # noqa: E402
-from hil.live_viewer import LiveLogger, open_sink  # noqa: E402
-from hil.replay import replay_controller  # noqa: E402
+from hil.cli import main as cli  # noqa: E402
+from hil.messages.codec import header, plant_state  # noqa: E402
+from hil.playback.live_viewer import LiveLogger, open_sink  # noqa: E402
+from hil.playback.replay import replay_controller  # noqa: E402
 
 EXPECTED_ENTITIES = {
     "/world", "/world/platform", "/world/platform/deck", "/world/platform/crane", "/world/platform/crane/payload",
@@ -37,7 +37,7 @@ def _rrd_rows(path: Path) -> Counter:
 
 @pytest.fixture(scope="module")
 def live_run(tmp_path_factory):
-    from hil.run_session import run_session
+    from hil.session.run import run_session
 
     root = tmp_path_factory.mktemp("live")
     rrd, mcap = root / "out.rrd", root / "run.mcap"

@@ -1,4 +1,4 @@
-"""hil.lockstep.TickJoin: ticks run in the delivering thread, in order, once complete; supervision errors."""
+"""hil.session.lockstep.TickJoin: ticks run in the delivering thread, in order, once complete; supervision errors."""
 from __future__ import annotations
 
 import threading
@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from hil.lockstep import Interrupted, LockstepTimeout, TickJoin
+from hil.session.lockstep import Interrupted, LockstepTimeout, TickJoin
 
 
 def join_of(ran: list, fail_at: int | None = None) -> TickJoin:

@@ -8,15 +8,15 @@ import sys
 import time
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from hil import adapter_safety as safety
 from hil.mavlink import frames, ids
 from hil.mavlink import watchdog as wd
-from hil.mavlink.backend import HardwareTimeModeError, check_time_mode
 from hil.mavlink.link import Fault, LinkConfig, RigLink, Sample
 from hil.mavlink.peer import ClockOffset
-
+from hil.safety import state_machine as safety
+from hil.safety.hardware import HardwareTimeModeError, check_time_mode
 from tests.test_rig_emulator import emulator  # noqa: F401  (fixture)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -158,7 +158,7 @@ def test_backend_goes_safe_on_heartbeat_timeout(emulator):  # noqa: F811
     (["run", "paper-c", "--time-mode", "real-time", "--backend", "mavlink", "--signing-key", "abc"], "signing key"),
 ])
 def test_hil_run_mavlink_bad_input_is_one_clear_line(argv, expected):
-    p = subprocess.run([sys.executable, "-m", "hil.cli", *argv], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    p = subprocess.run([sys.executable, "-m", "hil.cli.main", *argv], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert p.returncode == 2 and expected in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
 

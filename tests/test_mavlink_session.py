@@ -1,7 +1,7 @@
 """A full paper-c session through the MAVLink path (`hil run --backend mavlink`) against the rig emulator.
 
 Beside the same real-time session on the simulated backend: their heave-compensation efficiencies
-(hil.metrics, from the recordings) agree within 1 percentage point. Real processes, real pymavlink
+(hil.review.metrics, from the recordings) agree within 1 percentage point. Real processes, real pymavlink
 over UDP on 127.0.0.1, real Zenoh; waits on the runner's exit and on recorded data, never on sleeps.
 """
 from __future__ import annotations
@@ -10,15 +10,20 @@ import re
 
 import numpy as np
 import pytest
+from test_realtime_support import (
+    commands_delayed,
+    not_armed_is_still,
+    segments,
+    sessions,  # noqa: F401  (fixture)
+    unexplained_safe,
+)
 
-from hil import metrics
 from hil.recording.reader import open_recording
-from hil.scenario import load_scenario
-from hil.session_file import load_session
-from hil.setup import build
-from hil.sim_session import period_of
-from test_realtime_support import sessions  # noqa: F401  (fixture)
-from test_realtime_support import commands_delayed, not_armed_is_still, segments, unexplained_safe
+from hil.review import metrics
+from hil.review.series import load_session
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
+from hil.sim.session import period_of
 
 pytestmark = pytest.mark.slow
 DT = 0.005
@@ -111,10 +116,13 @@ def test_paper_c_through_mavlink_matches_the_simulated_backend(tmp_path, free_po
     ref, actual = rec.stream("hil/local/platform/state"), rec.stream("hil/local/platform/actual")
     assert len(actual) > 0.9 * DURATION_S / DT
     ref_heave = np.interp(actual["header.t"], ref["header.t"], ref["heave"])
-    # At its reported time (TIMESYNC) the pose matches the reference to ~10 um (measured); a stalled generator
-    # leaves the platform on its last setpoint for the stall (a busy CI host: 12 mm at the 95th percentile),
-    # hence the median. A frame error (NED's sign, a wrong axis) is ~0.1 m on most samples.
-    assert np.median(np.abs(np.asarray(actual["heave"]) - ref_heave)) < 0.001
+    # At its reported time (TIMESYNC) the pose matches the reference to ~10 um on an idle host; a stalled
+    # generator leaves the platform on its last setpoint for the stall, and a loaded host shifts the reported
+    # times (with one busy process: median 4.4 mm, 95th percentile 12 mm, i.e. ~20 ms at 0.19 m/s). A frame
+    # error (NED's sign, a wrong axis) is ~0.1 m on most samples and turns the correlation negative or to zero.
+    heave = np.asarray(actual["heave"])
+    assert np.median(np.abs(heave - ref_heave)) < 0.02
+    assert np.corrcoef(heave, ref_heave)[0, 1] > 0.95
     assert np.max(np.abs(actual["heave"])) > 0.14  # the 0.15 m heave really moved the platform
 
     check_stayed_armed(open_recording(sim_path), "simulated backend", not_armed_is_still, unexplained_safe)

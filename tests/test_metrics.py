@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from hil.metrics import compute, pendulum_period_s, settle_time_s
-from hil.scenario import PlatformSpec, Scenario, TaskSpec
-from hil.series import SessionSeries
+from hil.review.metrics import compute, pendulum_period_s, settle_time_s
+from hil.review.series import SessionSeries
+from hil.scenario.schema import PlatformSpec, Scenario, TaskSpec
 
 
 def series(t, q4=None, tool=None, heave=None):
@@ -76,7 +76,7 @@ def test_line_deviation_is_the_perpendicular_distance():
 
 
 def test_an_empty_recording_gets_a_clear_error_not_an_index_error():
-    from hil.metrics import NoSamplesError
+    from hil.review.metrics import NoSamplesError
 
     sc = Scenario(name="c", task=TaskSpec(kind="hold", point_m=(1.2, 0.9)))
     with pytest.raises(NoSamplesError, match="no control period"):

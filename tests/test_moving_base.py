@@ -13,12 +13,20 @@ import numpy as np
 import pytest
 
 import platform_motion as pm
-from hil import sim
 from hil.plant import dynamics as dyn
-from hil.plant.model import DeckTilt, PlantParams, base_vector, deck_tilt, initial_state, pack, truth
+from hil.plant.model import (
+    DeckTilt,
+    PlantParams,
+    base_vector,
+    deck_tilt,
+    initial_state,
+    pack,
+    truth,
+)
 from hil.plant.params import load_rig
-from hil.scenario import load_scenario
-from hil.setup import build
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
+from hil.sim import loop as sim
 
 Q0 = (math.radians(60.0), math.radians(60.0), 0.2)
 DT = 5.0e-4

@@ -195,7 +195,7 @@ def test_step_advances_time_and_reports_truth(plant):
     assert st.x[dyn.Q + 3] == 0.1  # input state untouched
     tr = truth(plant.params, st, heave_m=0.25)
     from crane_controller.kinematics import tool_point
-    from hil.setup import nominal_model
+    from hil.scenario.build import nominal_model
 
     tp = tool_point(nominal_model(plant.rig).geometry, *Q0)
     assert tr.tool_local == pytest.approx(tp, abs=1e-12)
@@ -268,7 +268,7 @@ def test_specific_force_released_at_an_angle_gives_the_observers_static_reading(
     """f_t = k g sin q4, f_r = g cos q4 at release: the estimator's first reading recovers q4 exactly."""
     from crane_controller import ControllerParams
     from crane_controller.estimator import ESTIMATE_UNSTARTED, estimate_step
-    from hil.setup import nominal_model
+    from hil.scenario.build import nominal_model
 
     model = nominal_model(plant.rig)
     q4 = math.radians(25.0)

@@ -7,8 +7,9 @@ import threading
 
 import pytest
 
-from hil.prepare import heartbeat_of, preparing
-from hil.run_session import SessionFailed, wait_until_ready
+from hil.session.heartbeat import heartbeat_of, preparing
+from hil.session.processes import SessionFailed
+from hil.session.run import PREPARE_LIMIT_S, wait_until_ready
 
 
 class _Lines(io.StringIO):
@@ -92,8 +93,6 @@ def test_a_service_without_progress_is_named_as_stalled_with_what_it_was_doing()
 
 
 def test_no_service_may_prepare_for_ever():
-    import hil.run_session as rs
-
-    beats = [(20.0, ("preparing", ("plant", "compiling"))) for _ in range(int(rs.PREPARE_LIMIT_S / 20) + 2)]
-    with pytest.raises(SessionFailed, match=f"not ready within {rs.PREPARE_LIMIT_S:g} s: plant"):
+    beats = [(20.0, ("preparing", ("plant", "compiling"))) for _ in range(int(PREPARE_LIMIT_S / 20) + 2)]
+    with pytest.raises(SessionFailed, match=f"not ready within {PREPARE_LIMIT_S:g} s: plant"):
         _wait([(1.0, ("ready", "controller")), *beats])

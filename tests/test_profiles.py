@@ -13,11 +13,21 @@ from hypothesis import strategies as st
 
 import platform_motion as pm
 from hil.config import ConfigError
-from hil.profile_cli import PROFILE_DIR, load_mcap_record, load_profile_file, load_profile_spec
-from hil.scenario import load_scenario
-from hil.setup import build
+from hil.scenario.build import build
+from hil.scenario.profile_files import (
+    PROFILE_DIR,
+    load_mcap_record,
+    load_profile_file,
+    load_profile_spec,
+)
+from hil.scenario.schema import load_scenario
 from platform_motion.crossfade import CrossFade, stop, switch_to
-from platform_motion.profile_spec import ProfileSpec, build_profile, check_motion, sample_motion
+from platform_motion.profile_spec import (
+    ProfileSpec,
+    build_profile,
+    check_motion,
+    sample_motion,
+)
 from platform_motion.profiles import (
     MultiSineHeave,
     PoseSample,
@@ -345,7 +355,7 @@ def test_scenario_spec_table_and_profile_must_agree():
 def test_preview_cli_writes_csv_and_png(tmp_path):
     out, png = tmp_path / "sea.csv", tmp_path / "sea.png"
     result = subprocess.run(
-        [sys.executable, "-m", "hil.cli", "profile", "preview", str(PROFILE_DIR / "sea-1to10-hs2.5-tp8.toml"),
+        [sys.executable, "-m", "hil.cli.main", "profile", "preview", str(PROFILE_DIR / "sea-1to10-hs2.5-tp8.toml"),
          "--out", str(out), "--png", str(png), "--duration", "30", "--rate-hz", "50"],
         capture_output=True, text=True, cwd=ROOT, timeout=120,
     )
@@ -359,7 +369,7 @@ def test_preview_cli_writes_csv_and_png(tmp_path):
 
 
 def test_preview_cli_refuses_a_profile_beyond_the_envelope(tmp_path, capsys):
-    from hil.cli import main
+    from hil.cli.main import main
 
     path = tmp_path / "big.toml"
     path.write_text('kind = "sine"\namplitude_m = 0.35\nfrequency_hz = 0.1\nramp_s = 2.0\nduration_s = 20.0\n')

@@ -1,6 +1,6 @@
 """Shared pieces of the real-time, operator and fault tests (no tests here).
 
-A `Session` is `python -m hil.cli run ... --mode real-time` on an explicit free loopback port,
+A `Session` is `python -m hil.cli.main run ... --mode real-time` on an explicit free loopback port,
 its stdout lines in a queue; tests wait on lines, events or recorded seq, with timeouts.
 """
 from __future__ import annotations
@@ -8,19 +8,19 @@ from __future__ import annotations
 import fcntl
 import queue
 import signal
-import tempfile
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import zenoh
+from hil_process import ROOT, HilProcess, hil_in_process
 
 from hil.messages.heave_hil_pb2 import Event
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
-from hil_process import ROOT, HilProcess, hil_in_process
 
 SESSION = "local"
 # Real-time sessions of parallel test workers take turns: two SCHED_FIFO sessions pinned to the same

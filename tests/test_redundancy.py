@@ -21,7 +21,7 @@ from crane_controller.redundancy import (
     weighted_solve,
 )
 from hil.plant.params import load_rig
-from hil.setup import nominal_model
+from hil.scenario.build import nominal_model
 
 MODEL = nominal_model(load_rig())
 GEOM = MODEL.geometry

@@ -11,11 +11,11 @@ import pytest
 
 os.environ["RERUN_ANALYTICS"] = "0"
 
-from hil import cli  # noqa: E402
+from hil.cli import main as cli  # noqa: E402
+from hil.playback.replay import ReplayError, remap_topic, replay_controller, republish  # noqa: E402
 from hil.recording.reader import open_recording  # noqa: E402
-from hil.replay import ReplayError, remap_topic, replay_controller, republish  # noqa: E402
-from hil.scenario import load_scenario  # noqa: E402
-from hil.sim_session import simulate  # noqa: E402
+from hil.scenario.schema import load_scenario  # noqa: E402
+from hil.sim.session import simulate  # noqa: E402
 from hil.transport.config import ZenohEndpoints  # noqa: E402
 from hil.transport.node import Node  # noqa: E402
 from hil.transport.router import RouterProcess  # noqa: E402
@@ -106,7 +106,7 @@ def test_hil_replay_republishes_every_message_in_order_with_identical_bytes(sim_
     expected = _recorded(sim_recording, "local", "replayed")
     probe = Collector(router, "replayed", len(expected))
     try:
-        proc = subprocess.run([sys.executable, "-m", "hil.cli", "replay", str(sim_recording), "--speed", "0",
+        proc = subprocess.run([sys.executable, "-m", "hil.cli.main", "replay", str(sim_recording), "--speed", "0",
                                "--session", "replayed", "--connect", router, "--quiet"],
                               cwd=ROOT, capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0, proc.stderr
@@ -137,7 +137,7 @@ def test_replay_is_paced_by_log_time_over_speed(sim_recording, router):
 
 def test_controller_replay_applies_a_scenarios_timed_setpoint_events(tmp_path, capsys):
     """paper-c-sea-change moves the tool-point target at 20 s by a scenario event: the replay applies it at its
-    tick (hil.events), as services/controller.py and hil sim do, so the re-run controller matches exactly."""
+    tick (hil.scenario.events), as services/controller.py and hil sim do, so the re-run controller matches exactly."""
     path = tmp_path / "sea-change.mcap"
     assert cli.main(["sim", "paper-c-sea-change", "--out", str(path)]) == 0
     result = replay_controller(path)

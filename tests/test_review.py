@@ -19,15 +19,15 @@ import pytest
 
 os.environ["RERUN_ANALYTICS"] = "0"  # before rerun is imported anywhere in this process
 
-from hil import cli  # noqa: E402
-from hil import metrics as metrics_mod  # noqa: E402
-from hil.review import ReviewError, open_session  # noqa: E402
+from hil.cli import main as cli  # noqa: E402
 from hil.progress import Progress  # noqa: E402
+from hil.review import ReviewError, open_session  # noqa: E402
+from hil.review import metrics as metrics_mod  # noqa: E402
 from hil.review.report import open_viewer, review  # noqa: E402
 from hil.review.rrd import TIMELINE, VIZ_RATE_HZ, write_rrd  # noqa: E402
-from hil.scenario import load_scenario  # noqa: E402
-from hil.session_file import load_session  # noqa: E402
-from hil.sim_session import simulate  # noqa: E402
+from hil.review.series import load_session  # noqa: E402
+from hil.scenario.schema import load_scenario  # noqa: E402
+from hil.sim.session import simulate  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SHORT = {  # scenario -> overrides that keep it short but still of its kind

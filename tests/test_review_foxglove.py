@@ -9,8 +9,8 @@ import pytest
 
 from hil.review import open_session
 from hil.review.foxglove_layout import SHIPPED, build_layout, layout_json
-from hil.scenario import load_scenario
-from hil.sim_session import simulate
+from hil.scenario.schema import load_scenario
+from hil.sim.session import simulate
 
 
 def _leaves(node):

@@ -7,10 +7,10 @@ import pytest
 
 import crane_controller as cc
 from hil.config import ConfigError
-from hil.scenario import load_scenario, shipped_scenarios
-from hil.setup import build
-from hil.sim import run
-from hil.series import SeriesCollector
+from hil.review.series import SeriesCollector
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario, shipped_scenarios
+from hil.sim.loop import run
 
 
 def test_the_six_paper_scenarios_are_shipped():
@@ -126,3 +126,33 @@ def test_friction_compensation_is_a_typed_key_on_by_default_in_b_off_too():
     assert build(load_scenario("paper-b-off")).controller.friction_compensation is True
     with pytest.raises(ConfigError):
         load_scenario("paper-b", ["controller.friction_compensation=3"])
+
+
+def test_plant_and_controller_share_the_nominal_rig_and_differ_only_where_a_scenario_says():
+    from hil.plant import dynamics as dyn
+
+    still = ["duration_s=3", "platform.amplitude_m=0.0"]
+    nominal = build(load_scenario("paper-c", still))
+    assert nominal.plant.rig == nominal.rig  # one rig file, both sides
+    longer = build(load_scenario("paper-c", [*still, "plant.rig.geometry.link2_length_m=0.63"]))
+    assert longer.rig == nominal.rig  # the controller keeps its nominal model ...
+    assert longer.plant.rig.geometry.link2_length_m == 0.63  # ... the true plant has a 30 mm longer second link
+    assert longer.plant.rig.geometry.link1_length_m == nominal.rig.geometry.link1_length_m
+    assert (longer.plant_packed[dyn.P["l2"]], nominal.plant_packed[dyn.P["l2"]]) == (0.63, 0.6)
+
+    def held_error_m(setup) -> float:
+        """How far the true tool point ends from the target the controller holds (it measures through its model)."""
+        n = int(round(setup.scenario.duration_s / setup.control_dt_s))
+        collector = SeriesCollector(n + 1)
+        run(setup, collector)
+        return math.dist(collector.series().tool_global_m[-1], setup.scenario.task.point_m)
+
+    # The testbed shows a geometry error in the controller's model: held to ~1 mm on the nominal rig, and
+    # off by a share of the 30 mm (the controller believes it is on target) on the longer one.
+    assert held_error_m(nominal) < 0.002
+    assert 0.01 < held_error_m(longer) < 0.04
+
+
+def test_a_plant_rig_patch_may_not_touch_what_both_sides_share():
+    with pytest.raises(ConfigError, match=r"plant\.rig\.sensors: the true plant may differ .* sensors and timing"):
+        load_scenario("paper-c", ["plant.rig.sensors.gyro_noise_radps=0.1"])

@@ -13,9 +13,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from netns_support import HOSTS, PY, ROOT, lab_module, per_test  # noqa: F401  (fixture)
 
 from hil.recording.reader import open_recording
-from netns_support import HOSTS, PY, ROOT, lab_module, per_test  # noqa: F401  (fixture)
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
 PROBE = str(ROOT / "tests" / "zenoh_probe.py")
@@ -135,7 +135,7 @@ def test_only_the_controller_gets_valve_commands_applied(lab):
     controller.wait_line(r"^sent 1 ", 30)
     assert up.finish(90) == 0, up.output()
     rec = open_recording(lab.tmp / "secure.mcap")
-    # Every refused command is an invalid_input event of the adapter, armed or not (hil.adapter_safety).
+    # Every refused command is an invalid_input event of the adapter, armed or not (hil.safety.state_machine).
     refused = [e for e in rec.stream("hil/secure/events") if e.source == "plant" and e.kind == "invalid_input"]
     assert refused, "the controller role's NaN command did not reach the adapter: the test proves nothing"
     assert all(e.header.publish_time_ns > intruder_done_ns for e in refused), [e.detail for e in refused]

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hil_process import ROOT, HilProcess
 
 from hil.recording.reader import open_recording
-from hil_process import ROOT, HilProcess
 
 SHORT = ["--set", "duration_s=3.0"]
 DATA_FIELDS = {
@@ -32,14 +32,14 @@ pytestmark = pytest.mark.slow
 
 
 class Runner(HilProcess):
-    """`python -m hil.cli run ...` with its stdout lines in a queue."""
+    """`python -m hil.cli.main run ...` with its stdout lines in a queue."""
 
     def __init__(self, *args: str):
         super().__init__("run", *args)
 
 
 def run_hil(*args: str, timeout_s: float = 40.0) -> tuple[int, str, str]:
-    proc = subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "hil.cli.main", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout_s)
     return proc.returncode, proc.stdout, proc.stderr
 

@@ -1,6 +1,6 @@
 """Real-time session time 0 across hosts: clocks that disagree are refused before t0 is chosen.
 
-The pure rule (hil.clock_sync.clock_problems) and a real `hil run` with the fake-clock hook
+The pure rule (hil.transport.clock_sync.clock_problems) and a real `hil run` with the fake-clock hook
 (HIL_FAKE_CLOCK_OFFSET_NS, services/_shell.py): the platform generator's clock 50 ms ahead of the
 runner's is measured through Zenoh and the session does not start; the other services' clocks
 are measured at ~0 in the same run. The positive case across namespaced hosts is
@@ -16,7 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from hil.clock_sync import OffsetEstimate, clock_problems, default_max_offset_ns
+from hil.transport.clock_sync import (
+    OffsetEstimate,
+    clock_problems,
+    default_max_offset_ns,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 MS = 1_000_000
@@ -42,7 +46,7 @@ def test_only_an_offset_proven_beyond_the_limit_is_a_problem():
 @pytest.mark.slow
 def test_real_time_run_refuses_a_service_whose_clock_is_off(tmp_path):
     env = dict(os.environ, HIL_FAKE_CLOCK_OFFSET_NS=f"platform={50 * MS}")
-    done = subprocess.run([sys.executable, "-m", "hil.cli", "run", "paper-c", "--mode", "real-time",
+    done = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "paper-c", "--mode", "real-time",
                            "--set", "duration_s=1", "--out", str(tmp_path / "clock.mcap")],
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)
     out = done.stdout + done.stderr

@@ -1,4 +1,4 @@
-"""The compiled metrics-only loop (hil.sim_compiled) gives hil.sim.run's numbers bit for bit, or stands aside."""
+"""The compiled metrics-only loop (hil.sim.compiled) gives hil.sim.loop.run's numbers bit for bit, or stands aside."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 import platform_motion as pm
-from hil import sim, sim_compiled
 from hil.plant.sensors import NoiseStream
-from hil.scenario import load_scenario
-from hil.series import SeriesCollector
-from hil.setup import build
-from hil.sim_session import simulate
+from hil.review.series import SeriesCollector
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
+from hil.sim import compiled as sim_compiled
+from hil.sim import loop as sim
+from hil.sim.session import simulate
 
 
 def python_series(setup):
@@ -109,7 +110,7 @@ def test_the_compiled_loops_cache_key_follows_the_sources_it_compiles_in():
 
 def test_a_recording_through_the_compiled_loop_is_the_python_loops_byte_for_byte(tmp_path):
     from hil.recording.reader import open_recording
-    from hil.session_file import McapSink
+    from hil.recording.session_file import McapSink
 
     setup = build(load_scenario("paper-b", ["duration_s=2.0", "task.move_start_s=0.2", "task.move_duration_s=1.5"]))
     paths = []
@@ -134,7 +135,7 @@ def test_the_compiled_controller_raises_the_python_controllers_errors():
     from numba import njit
 
     from crane_controller import redundancy
-    from hil import compiled_controller  # noqa: F401  (registers the controller's functions with numba)
+    from hil.sim import compiled_controller  # noqa: F401  (registers the controller's functions with numba)
 
     solve = njit(lambda jac: redundancy.weighted_solve(jac, (1.0, 1.0, 1.0), 0.1, 0.1))
     singular = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)  # both rows alike

@@ -8,9 +8,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from hil.scenario import load_scenario
-from hil.session_file import load_session
-from hil.sim_session import simulate
+from hil.review.series import load_session
+from hil.scenario.schema import load_scenario
+from hil.sim.session import simulate
 
 SESSION_STREAMS = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status")
 

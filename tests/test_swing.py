@@ -20,7 +20,7 @@ from crane_controller.swing import (
     swing_step,
 )
 from hil.plant.params import load_rig
-from hil.setup import nominal_model
+from hil.scenario.build import nominal_model
 
 MODEL = nominal_model(load_rig())
 PAYLOAD = MODEL.payload

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from hil.scenario import load_scenario
-from hil.sim_session import simulate
+from hil.scenario.schema import load_scenario
+from hil.sim.session import simulate
 
 
 @pytest.fixture(scope="module")

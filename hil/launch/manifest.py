@@ -51,7 +51,7 @@ class SessionSpec:
     arm: bool = True  # arm the adapter once everything is ready (false: only `hil arm` does)
     ready_timeout_s: float = field(default=60.0, metadata={"min": 1.0, "unit": "s"})
     # real-time: refuse to start when a service's clock is proven further than this from the runner's
-    # (None: a quarter of the control period; hil.clock_sync.default_max_offset_ns)
+    # (None: a quarter of the control period; hil.transport.clock_sync.default_max_offset_ns)
     max_clock_offset_ms: float | None = field(default=None, metadata={"min": 0.001, "unit": "ms"})
 
 

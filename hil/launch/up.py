@@ -5,9 +5,9 @@ scenario, the router at the operator's endpoints, every router of the manifest b
 ``hil/@router/<name>`` (`hil router --site NAME`; a chained router seen through the chain is linked
 to it), and that every host in use has an agent answering with no service of this session
 already running. Real time: before session time 0 every service's clock is checked against the
-runner's (hil.run_session.check_session_clocks). Then it asks the agents to start
+runner's (hil.session.run.check_session_clocks). Then it asks the agents to start
 the services level by level (hil.launch.policy.start_levels), waiting for each level's
-readiness tokens, and runs the session with the same pieces as `hil run` (hil.run_session:
+readiness tokens, and runs the session with the same pieces as `hil run` (hil.session.run:
 arm, session clock, done tick, recorder check). When it ends, or fails, it asks the agents to
 stop the services: the recorder last.
 
@@ -20,17 +20,22 @@ from __future__ import annotations
 import queue
 import sys
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from hil import metrics as metrics_mod
 from hil.config import ConfigError
 from hil.launch import protocol as proto
 from hil.launch.manifest import Manifest, load_manifest
 from hil.launch.policy import STOP_ORDER, start_levels
-from hil.run_session import (RunOutcome, SessionFailed, _wait_for_recorder, drive_run, open_runner_node,
-                             wait_until_ready)
+from hil.review import metrics as metrics_mod
+from hil.session.processes import SessionFailed
+from hil.session.run import (
+    RunOutcome,
+    drive_run,
+    open_runner_node,
+    wait_for_recorder,
+    wait_until_ready,
+)
 
 AGENT_TIMEOUT_S = 3.0
 STOP_TIMEOUT_S = 6.0
@@ -132,9 +137,9 @@ def check_agents(agents, m: Manifest) -> None:
 def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None = None) -> RunOutcome:
     say = (lambda line: print(line, flush=True)) if verbose else (lambda _line: None)
     m = load_manifest(manifest_path)
-    from hil.scenario import load_scenario
-    from hil.setup import build
-    from hil.sim_session import period_of
+    from hil.scenario.build import build
+    from hil.scenario.schema import load_scenario
+    from hil.sim.session import period_of
     from hil.transport.agent_link import AgentClient
 
     setup = build(load_scenario(m.session.scenario, scenario_overrides(m)))  # a bad scenario fails here, not remotely
@@ -217,7 +222,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                                        max_clock_offset_ns=None if m.session.max_clock_offset_ms is None
                                        else int(round(m.session.max_clock_offset_ms * 1e6)))
         say(f"finished: {ticks_done}/{n} ticks in {wall_s:.2f} s ({ticks_done / wall_s if wall_s else 0:.0f} ticks/s)")
-        _wait_for_recorder(node, session, ticks_done, failures, events, inbox, events_before_run, mode)
+        wait_for_recorder(node, session, ticks_done, failures, events, inbox, events_before_run, mode)
     except (SessionFailed, UpError, proto.ProtocolError) as exc:
         if str(exc) not in failures:
             failures.append(str(exc))
@@ -226,7 +231,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
         node.close()
     metrics = None
     if out_path.exists() and exit_codes.get("recorder") == 0:  # the recording is readable from here
-        from hil.session_file import load_session
+        from hil.review.series import load_session
 
         series, scenario_rec, _, _ = load_session(out_path)
         try:
@@ -330,7 +335,7 @@ def host_status(manifest_path: str) -> tuple[list[str], list[str]]:
 
 
 def cmd_up(args) -> int:
-    from hil.run_session import print_outcome
+    from hil.session.run import print_outcome
 
     try:
         outcome = up(args.manifest)

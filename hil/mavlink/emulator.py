@@ -17,14 +17,13 @@ import threading
 import time
 from dataclasses import dataclass
 
-import numpy as np
 
 import platform_motion as pm
 from hil.mavlink import dialect, frames, ids
 from hil.mavlink import watchdog as wd
 from hil.plant import model as plant_model
-from hil.setup import SessionSetup
-from hil.sim import advance_plant, make_noise, sense_period, warm_plant
+from hil.scenario.build import SessionSetup
+from hil.sim.loop import advance_plant, make_noise, sense_period, warm_plant
 
 
 @dataclass

@@ -18,11 +18,11 @@ import time
 from typing import NamedTuple
 
 import platform_motion as pm
-from hil import codec
 from hil.mavlink.dialect import parse_signing_key
 from hil.mavlink.link import Fault
 from hil.mavlink.peer import ClockOffset
 from hil.mavlink.platform_link import ActualPose, PlatformLink
+from hil.messages import codec
 
 CLOCK_EVENT_PERIOD_S = 10.0
 

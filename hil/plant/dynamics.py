@@ -31,7 +31,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit  # error_model="numpy": a division by zero gives inf/nan, which step() reports
+from numba import (
+    njit,  # error_model="numpy": a division by zero gives inf/nan, which step() reports
+)
 
 GRAVITY_MPS2 = 9.81
 N_STATE = 17
@@ -89,6 +91,12 @@ def _signed_root(dp, plam):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def pin_to_pin_m(a_m, b_m, included_angle_rad):
+    """A revolute joint's cylinder length: its pins a_m and b_m from the joint, at this included angle."""
+    return math.sqrt(a_m * a_m + b_m * b_m - 2.0 * a_m * b_m * math.cos(included_angle_rad))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _cylinder(x, p, i):
     """Cylinder i: moment arm (dl/dq), extension from the retracted end, velocity."""
     if i == 2:
@@ -96,7 +104,7 @@ def _cylinder(x, p, i):
     a = p[C1A + 3 * i]
     b = p[C1B + 3 * i]
     ang = x[Q + i] + p[C1PHI + 3 * i]
-    length = math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(ang))
+    length = pin_to_pin_m(a, b, ang)
     arm = a * b * math.sin(ang) / length
     return arm, length - p[LMIN0 + i], arm * x[QD + i]
 

@@ -26,15 +26,18 @@ class PlantParams:
         return pack(self)
 
 
-def pack(pp: PlantParams) -> np.ndarray:
-    from crane_controller.cylinders import cylinder_length
-    from crane_controller.model import RevoluteCylinderMount
+def cylinder_length_m(mount, q_rad: float) -> float:
+    """The rig's cylinder length at a joint angle, by the kernel's own formula (not the controller's:
+    a geometry error in either model then shows as a difference between them)."""
+    return dyn.pin_to_pin_m.py_func(mount.a_m, mount.b_m, q_rad + mount.phi_rad)
 
+
+def pack(pp: PlantParams) -> np.ndarray:
     r = pp.rig
     g, lk, pl, hy, va, cy = r.geometry, r.links, r.payload, r.hydraulics, r.valves, r.cylinders
-    mounts = [RevoluteCylinderMount(m.a_m, m.b_m, m.phi_rad) for m in (g.cylinder1, g.cylinder2)]
-    lmin = [cylinder_length(mounts[i], g.q_min[i]) for i in range(2)]
-    stroke = [cylinder_length(mounts[i], g.q_max[i]) - lmin[i] for i in range(2)] + [g.q_max[2] - g.q_min[2]]
+    mounts = (g.cylinder1, g.cylinder2)
+    lmin = [cylinder_length_m(mounts[i], g.q_min[i]) for i in range(2)]
+    stroke = [cylinder_length_m(mounts[i], g.q_max[i]) - lmin[i] for i in range(2)] + [g.q_max[2] - g.q_min[2]]
     values = dict(
         l1=g.link1_length_m, l2=g.link2_length_m,
         qmin0=g.q_min[0], qmin1=g.q_min[1], qmin2=g.q_min[2],

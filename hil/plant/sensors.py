@@ -19,6 +19,10 @@ from .model import LEVEL, DeckTilt, base_vector
 from .params import Sensors
 
 SOURCES = ("telescope_pot", "imu_gyro", "imu_accel", "pressure", "leg_length", "mru")
+# The readings a scenario's sensor_fault may act on, and the unit of each (a fault's value is in it).
+SENSOR_UNITS = {"joint1": "rad", "joint2": "rad", "telescope": "m", "gyro": "rad/s", "accel_tangential": "m/s^2",
+                "accel_radial": "m/s^2", "pressure1": "Pa", "pressure2": "Pa", "pressure3": "Pa", "legs": "m"}
+SENSORS = tuple(SENSOR_UNITS)
 
 
 class NoiseStream:
@@ -75,7 +79,7 @@ class SensorNoise:
             if enabled else (0.0, 0.0)
         )
         self.mru_error_m = 0.0  # first-order Gauss-Markov state of the MRU heave error
-        self.faults = None  # a scenario's planned sensor faults (hil.faults.SensorFaults), applied last
+        self.faults = None  # a scenario's planned sensor faults (hil.plant.faults.SensorFaults), applied last
 
     def draw(self, source: str, sigma: float) -> float:
         return sigma * self.streams[source].normal() if self.enabled else 0.0
@@ -140,7 +144,7 @@ def readings(x, f_t, f_r, counts_per_rad, telescope_resolution_m, telescope_draw
     """The crane's readings at state x from the IMU's specific force and the noise drawn for them.
 
     (encoder counts, joint angles, telescope, gyro, specific force, piston pressures); numba compiles it
-    for hil.sim_compiled, Python runs it for sense: one implementation."""
+    for hil.sim.compiled, Python runs it for sense: one implementation."""
     c0 = int(math.floor(x[dyn.Q] * counts_per_rad + 0.5))
     c1 = int(math.floor(x[dyn.Q + 1] * counts_per_rad + 0.5))
     res = telescope_resolution_m

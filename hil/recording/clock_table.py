@@ -1,7 +1,7 @@
 """The recorder's clock corrections, one per sender run (pure: measurements are handed in).
 
 A sender is known by its header.boot (a service's run); `ClockTable.round` takes one round of
-ping-pong exchanges with it (`hil.clock_sync.Exchange`) and keeps the window's best estimate.
+ping-pong exchanges with it (`hil.transport.clock_sync.Exchange`) and keeps the window's best estimate.
 `offset_ns(boot)` is what the recorder subtracts from that sender's header.publish_time_ns to
 write MCAP publish_time on its own clock. `summary()` is the metadata the recording keeps.
 """
@@ -9,7 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hil.clock_sync import Exchange, OffsetEstimate, OffsetWindow, UncertaintyAlarm, best_of
+from hil.transport.clock_sync import (
+    Exchange,
+    OffsetEstimate,
+    OffsetWindow,
+    UncertaintyAlarm,
+    best_of,
+)
 
 WINDOW_EXCHANGES = 32  # ~8 rounds of 4: the best of the last several seconds
 

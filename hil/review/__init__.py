@@ -22,8 +22,8 @@ Attributes of the returned :class:`ReviewSession`:
 - ``metadata``: the ``hil.session`` record with ``config``, ``hosts`` and
   ``clock_offsets_ns`` parsed from JSON, plus ``mode``, ``schema_version``,
   ``package_version``, ``git_revision``.
-- ``metrics``: :func:`hil.metrics.compute` of the session (scenario A/B/C metrics).
-- ``series`` (:class:`hil.series.SessionSeries`), ``scenario``, ``config``, ``truncated``,
+- ``metrics``: :func:`hil.review.metrics.compute` of the session (scenario A/B/C metrics).
+- ``series`` (:class:`hil.review.series.SessionSeries`), ``scenario``, ``config``, ``truncated``,
   ``figure_kinds`` (which of the paper's Figs. 8, 9-10, 11 apply), ``drops()``, ``events()``.
 
 A file that is not a heave-hil session (no ``hil.session`` metadata) raises

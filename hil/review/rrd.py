@@ -77,7 +77,7 @@ def scalar_fields(session: ReviewSession) -> dict[str, dict[str, np.ndarray]]:
 
 def crane_points(q: np.ndarray, l1_m: float, l2_m: float, lc_m: float) -> np.ndarray:
     """(n, 4, 3) points base, joint 2, tool point, payload centre in the platform frame
-    (x1 -> x, x2 -> z), the same geometry as :func:`hil.codec.crane_scene`."""
+    (x1 -> x, x2 -> z), the same geometry as :func:`hil.messages.codec.crane_scene`."""
     q1, q2, q3, q4 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     j2 = np.stack([l1_m * np.cos(q1), l1_m * np.sin(q1)], axis=1)
     reach = l2_m + q3

@@ -1,6 +1,6 @@
 """One recording opened for review: its streams as columns, its metadata, its metrics.
 
-Built on :func:`hil.session_file.load_session` (the same series ``hil metrics`` uses) and on
+Built on :func:`hil.recording.session_file.load_session` (the same series ``hil metrics`` uses) and on
 :mod:`hil.recording.reader` (the independent ``mcap`` reader), so a review never re-derives
 what the recording already says.
 """
@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from hil import metrics as metrics_mod
-from hil.scenario import Scenario
-from hil.series import SessionSeries
-from hil.session_file import METADATA_NAME, RecordingError, load_session
+from hil.recording.session_file import METADATA_NAME, RecordingError
+from hil.review import metrics as metrics_mod
+from hil.review.series import SessionSeries, load_session
+from hil.scenario.schema import Scenario
 
 # Keys of the "hil.session" metadata record that hold JSON rather than plain text.
 _JSON_METADATA_KEYS = ("config", "hosts", "clock_offsets_ns")
@@ -132,7 +132,7 @@ class ReviewSession:
 
     @property
     def metrics(self) -> dict:
-        """The same metrics as ``hil metrics`` (see :mod:`hil.metrics`)."""
+        """The same metrics as ``hil metrics`` (see :mod:`hil.review.metrics`)."""
         if self._metrics is None:
             self._metrics = metrics_mod.compute(self.series, self.scenario, self.pendulum_period_s)
         return self._metrics

@@ -30,9 +30,9 @@ from typing import Any
 
 import zenoh
 
-from hil.clock_sync import Exchange, best_of
 from hil.messages.heave_hil_pb2 import ClockReply
 from hil.transport import keys, recovery
+from hil.transport.clock_sync import Exchange, best_of
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 from hil.transport.qos import TIME_MODES, TimeMode, publisher_qos
 

@@ -1,0 +1,352 @@
+"""`hil`: the testbed's command line. Parsing lives here; work lives in the modules it calls."""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from pathlib import Path
+
+from hil.config import ConfigError
+
+
+class UserError(Exception):
+    """A problem with what the user asked for: printed as one line, exit status 2."""
+
+
+def _known_errors() -> tuple[type[BaseException], ...]:
+    from hil.recording.recover import NotAnMcapFile
+    from hil.recording.session_file import RecordingError
+    from hil.review.metrics import NoSamplesError
+    from platform_motion import EnvelopeError, ProfileError
+
+    return (ConfigError, EnvelopeError, ProfileError, RecordingError, NotAnMcapFile, NoSamplesError, UserError,
+            FileNotFoundError)
+
+
+def cmd_sim(args) -> int:
+    from hil.review import metrics as metrics_mod
+    from hil.scenario.schema import load_scenario
+    from hil.sim.session import progress_bar, simulate, write_metrics_json
+
+    loaded = load_scenario(args.scenario, args.set + ([f"transport.delay_s={args.delay_s}"] if args.delay_s is not None else []))
+    out = None if args.no_record else Path(args.out or f"out/{loaded.scenario.name}.mcap")
+    bar, progress = (None, None) if args.quiet else progress_bar(loaded.scenario.duration_s)
+    outcome = simulate(loaded, out, progress)
+    if bar is not None:
+        bar.update(bar.total, "done")
+        bar.close()
+    tm = outcome.result.timings
+    print(f"{loaded.scenario.name}: {tm.simulated_s:.1f} s simulated in {tm.wall_s:.2f} s "
+          f"({tm.real_time_factor():.0f}x real time)" + (f", recorded to {out}" if out else ""))
+    print(metrics_mod.format_table(outcome.metrics))
+    if out is not None:
+        write_metrics_json(out.with_suffix(".metrics.json"), outcome.metrics)
+    return 0
+
+
+def cmd_scenarios(args) -> int:
+    from hil.scenario.schema import load_scenario, shipped_scenarios
+
+    for name in shipped_scenarios():
+        print(f"{name:<20} {load_scenario(name).scenario.description}")
+    return 0
+
+
+def cmd_metrics(args) -> int:
+    from hil.review import metrics as metrics_mod
+    from hil.review.series import load_session
+
+    for path in args.files:
+        series, scenario, config, rec = load_session(path)
+        payload = config["rig"]["payload"]
+        period = metrics_mod.pendulum_period_s(payload["com_distance_m"],
+                                               payload["mass_kg"] * config["plant_truth"]["payload_mass_scale"],
+                                               payload["inertia_com_kgm2"])
+        if rec.truncated:
+            print(f"{path}: truncated recording; metrics cover what was readable", file=sys.stderr)
+        print(f"== {path}")
+        print(metrics_mod.format_table(metrics_mod.compute(series, scenario, period)))
+    return 0
+
+
+def cmd_review(args) -> int:
+    from hil.review import metrics as metrics_mod
+    from hil.review.report import open_viewer, review
+
+    result = review(args.files, args.out_dir, html=args.html, progress=not args.quiet and sys.stderr.isatty())
+    for note in result.notes:
+        print(note, file=sys.stderr)
+    for s in result.sessions:
+        print(f"== {s.path}" + (" (truncated)" if s.truncated else ""))
+        print(metrics_mod.format_table(s.metrics))
+    print(f"wrote {result.metrics_json}")
+    for path in [*result.figures.values(), *result.rrd_files] + ([result.html] if result.html else []):
+        print(f"wrote {path}")
+    if args.open:
+        print(open_viewer(result.rrd_files), file=sys.stderr)
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from hil.recording.recover import recover
+
+    result = recover(args.file, args.out)
+    print(f"recovered {result.messages} messages on {result.channels} channels into {result.path_out} "
+          f"({result.dropped_bytes} torn bytes dropped)")
+    return 0
+
+
+def cmd_router(args) -> int:
+    from hil.transport.router import main as router_main
+
+    return router_main(args.rest)
+
+
+def _stop_on_sigterm() -> None:
+    """SIGTERM (systemd stop, kill) ends a runner like Ctrl-C: its finally blocks stop the services it
+    started, instead of the default exit that would orphan them."""
+    def interrupt(_signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
+
+
+def cmd_run(args) -> int:
+    from hil.session.run import print_outcome, run_session
+
+    if args.backend == "mavlink":
+        from hil.mavlink.dialect import parse_signing_key
+        from hil.safety.hardware import HardwareTimeModeError, check_time_mode
+
+        try:
+            check_time_mode(args.mode)
+            parse_signing_key(args.signing_key)
+        except (HardwareTimeModeError, ValueError) as exc:
+            raise UserError(str(exc)) from None
+        if args.platform_rig and not args.rig:
+            raise UserError("--platform-rig needs --rig (without --rig, hil run starts a rig emulator with both links)")
+    elif args.rig or args.platform_rig or args.signing_key:
+        raise UserError("--rig, --platform-rig and --signing-key need --backend mavlink")
+    if args.max_clock_offset_ms is not None and not args.max_clock_offset_ms > 0:
+        raise UserError(f"--max-clock-offset-ms {args.max_clock_offset_ms}: expected a positive number of ms")
+    outcome = run_session(args.scenario, args.set, mode=args.mode, out=Path(args.out) if args.out else None,
+                          tick_timeout_s=args.tick_timeout_s, rt_priority=args.rt_priority, arm=not args.no_arm,
+                          listen=args.listen, loop_link=args.loop_link, viewer=args.viewer, backend=args.backend,
+                          rig=args.rig, platform_rig=args.platform_rig, signing_key=args.signing_key,
+                          max_clock_offset_ns=None if args.max_clock_offset_ms is None
+                          else int(round(args.max_clock_offset_ms * 1e6)))
+    print(f"{args.scenario} ({args.mode}): {outcome.ticks_done}/{outcome.ticks_total} ticks in {outcome.wall_s:.2f} s "
+          f"({outcome.ticks_per_s:.0f} ticks/s), recorded to {outcome.path}")
+    print_outcome(outcome)
+    if args.review and outcome.metrics is None:  # nothing to review: no recording, or no control period in it
+        print(f"hil run: no review: no metrics from {outcome.path} (no control period with the plant's ground truth)", file=sys.stderr)
+    elif args.review:
+        from hil.review.report import review
+
+        written = review([outcome.path], html=True, progress=False)
+        print(f"review: {written.metrics_json}, {', '.join(str(p) for p in written.figures.values())}, "
+              f"{', '.join(str(p) for p in written.rrd_files)}, {written.html}")
+    return 0 if outcome.ok else 1
+
+
+def cmd_profile(args) -> int:
+    from hil.cli.profile import cmd_preview
+
+    return cmd_preview(args)
+
+
+def cmd_replay(args) -> int:
+    from hil.playback import replay
+
+    try:
+        return _replay(args, replay)
+    except replay.ReplayError as exc:
+        raise UserError(str(exc)) from exc
+
+
+def _replay(args, replay) -> int:
+    if args.controller:
+        result = replay.replay_controller(args.file, args.set, progress=None if args.quiet else replay.print_progress)
+        if not args.quiet:
+            sys.stderr.write("\n")
+        print(result.format(args.tolerance))
+        return 0 if result.within(args.tolerance) else 1
+    if args.set:
+        raise UserError("--set applies to --controller only (a republished recording is sent verbatim)")
+    from hil.transport.config import endpoints_from_args
+
+    result = replay.republish(args.file, endpoints_from_args(args), speed=args.speed, session=args.session,
+                              progress=None if args.quiet else replay.print_progress)
+    if not args.quiet:
+        sys.stderr.write("\n")
+    print(f"replayed {result.messages} messages on {len(result.topics)} key expressions: {result.recorded_s:.2f} s "
+          f"recorded in {result.wall_s:.2f} s" + (" (truncated recording: replayed up to the tear)" if result.truncated else ""))
+    return 0
+
+
+def cmd_view(args) -> int:
+    from hil.playback.live_viewer import main as viewer_main
+
+    return viewer_main(args.rest)
+
+
+def _add_replay_parsers(sub) -> None:
+    from hil.transport.config import add_common_flags
+
+    p = sub.add_parser("replay", help="republish a recording on Zenoh, or re-run the controller on it (--controller)")
+    p.add_argument("file", help="an MCAP recording of a session")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="recorded seconds per wall second (default 1: as recorded; 0: as fast as possible)")
+    p.add_argument("--controller", action="store_true",
+                   help="no Zenoh: re-run the controller on the recorded inputs and diff its u against the recorded "
+                        "commands (exit status 1 above --tolerance)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="--controller: override a key of the recorded scenario, e.g. --set controller.kp_per_s=6")
+    p.add_argument("--tolerance", type=float, default=1e-9, help="--controller: largest |du| that passes (default 1e-9)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    add_common_flags(p)
+    p.set_defaults(func=cmd_replay, session=None)  # --session: default the recorded session name
+
+    p = sub.add_parser("view", help="live rerun viewer of a session on Zenoh (python -m hil.playback.live_viewer --help)",
+                       add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_view)
+
+
+def cmd_rig_emulator(args) -> int:
+    from hil.cli.rig_emulator import main as rig_emulator_main
+
+    return rig_emulator_main(args)
+
+
+def _add_rig_emulator_parser(sub) -> None:
+    from hil.cli.rig_emulator import add_arguments
+
+    p = sub.add_parser("rig-emulator", help="the plant model and the platform behind the rig's MAVLink 2 link "
+                                            "(docs/rig-interface.md)")
+    add_arguments(p)
+    p.set_defaults(func=cmd_rig_emulator)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hil", description="heave-hil: HIL testbed for a heave-compensated crane")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("sim", help="run a scenario in one process, record it, print its metrics")
+    p.add_argument("scenario", help="a shipped scenario name (see `hil scenarios`) or a TOML file")
+    p.add_argument("--out", help="MCAP file to write (default out/<scenario>.mcap)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key with a TOML value, e.g. --set controller.kp_per_s=6")
+    p.add_argument("--delay-s", type=float, default=None, help="model a controller->plant transport delay (s)")
+    p.add_argument("--no-record", action="store_true", help="metrics only, no MCAP (for sweeps)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("metrics", help="print the metrics of recordings")
+    p.add_argument("files", nargs="+")
+    p.set_defaults(func=cmd_metrics)
+
+    p = sub.add_parser("review", help="metrics, paper-style figures, rerun .rrd (and --html) for recordings")
+    p.add_argument("files", nargs="+", help="MCAP recordings; several are overlaid in the figures")
+    p.add_argument("--out-dir", default=None, help="where to write (default: the first file's directory)")
+    p.add_argument("--html", action="store_true", help="also write review.html (self-contained)")
+    p.add_argument("--open", action="store_true", help="open the .rrd files in the rerun viewer (needs a display)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (shown only when stderr is a terminal)")
+    p.set_defaults(func=cmd_review)
+
+    p = sub.add_parser("recover", help="rewrite a torn MCAP (e.g. after kill -9) as a complete file")
+    p.add_argument("file")
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=cmd_recover)
+
+    p = sub.add_parser("run", help="run a scenario as separate service processes over Zenoh, record it")
+    p.add_argument("scenario", nargs="?", default="paper-c", help="a shipped scenario name or a TOML file")
+    p.add_argument("--mode", "--time-mode", dest="mode", choices=("lockstep", "real-time"), default="lockstep")
+    p.add_argument("--out", help="MCAP file to write (default out/<scenario>-<mode>.mcap)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    p.add_argument("--tick-timeout-s", type=float, default=2.0,
+                   help="lockstep: base wait for a participant before a timeout alarm ends the run")
+    p.add_argument("--review", action="store_true",
+                   help="afterwards, review the recording: metrics.json, the paper's figures, an .rrd and review.html")
+    p.add_argument("--rt-priority", action="store_true",
+                   help="real-time: SCHED_FIFO and CPU pinning for platform, controller and plant, where the OS allows")
+    p.add_argument("--no-arm", action="store_true", help="do not arm the adapter: the valves stay neutral until `hil arm`")
+    p.add_argument("--listen", default="tcp/127.0.0.1:0",
+                   help="the router's endpoint (default: a free loopback port, printed as 'router ...'); "
+                        "tcp/127.0.0.1:7447 lets `hil arm` and friends find it without --connect")
+    p.add_argument("--loop-link", choices=("router", "peer", "mesh"), default="router",
+                   help="how the services reach each other: all through the router (default); plant <-> "
+                        "controller peer to peer (the lowest-latency path for the loop); or every service a peer")
+    p.add_argument("--viewer", nargs="?", const="", default=None, metavar="RRD_OR_URL",
+                   help="stream the session to rerun while it runs (hil.playback.live_viewer, its own process): an .rrd path, "
+                        "or a viewer URL (bare --viewer: rerun+http://127.0.0.1:9876/proxy; start `rerun` first)")
+    p.add_argument("--backend", choices=("sim", "mavlink"), default="sim",
+                   help="the plant adapter's backend: the simulated rig, or the rig over MAVLink 2 (real time only; "
+                        "without --rig a `hil rig-emulator` is started on loopback; docs/rig-interface.md)")
+    p.add_argument("--rig", default=None, metavar="udp:HOST:PORT", help="--backend mavlink: the crane rig's endpoint")
+    p.add_argument("--platform-rig", default=None, metavar="udp:HOST:PORT",
+                   help="--backend mavlink with --rig: the Stewart platform controller's endpoint (the generator "
+                        "drives it); without it the generator publishes on Zenoh only")
+    p.add_argument("--signing-key", default=None, metavar="HEX", help="MAVLink 2 signing key (64 hex digits)")
+    p.add_argument("--max-clock-offset-ms", type=float, default=None, metavar="MS",
+                   help="real-time: refuse to start when a service's measured clock offset from the runner's is "
+                        "beyond this (default: a quarter of the control period, 1.25 ms at 200 Hz)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("profile", help="heave profiles: preview a profile file (series, statistics, envelope)")
+    profile_sub = p.add_subparsers(dest="profile_command", required=True)
+    pp = profile_sub.add_parser("preview", help="generate a profile's series, print its statistics and envelope margins")
+    pp.add_argument("profile", help="a profile TOML file, or the name of a shipped one (hil/profiles)")
+    pp.add_argument("--out", help="CSV file for the series (t, z, zd, zdd, pose, rates, accelerations, legs)")
+    pp.add_argument("--png", help="PNG file for a plot of the series")
+    pp.add_argument("--duration", type=float, default=None,
+                    help="seconds to generate (default: the profile's duration, or 120 s if it has none)")
+    pp.add_argument("--platform", choices=("EM1500", "EM8000"), default="EM1500", help="envelope and geometry")
+    pp.add_argument("--rate-hz", type=float, default=200.0, help="sample rate (default: the 200 Hz control rate)")
+    pp.set_defaults(func=cmd_profile)
+
+    from hil.cli.operator import add_parsers as add_operator_parsers
+
+    add_operator_parsers(sub)  # arm, disarm, estop, setpoint, status: commands to a running session
+    from hil.launch.up import add_parsers as add_launch_parsers
+
+    add_launch_parsers(sub)  # up, down, agent: sessions across machines (manifests)
+    from hil.cli.inject import add_parser as add_inject_parser
+
+    add_inject_parser(sub)  # inject: a heave profile into a running session
+    _add_replay_parsers(sub)  # replay, view
+    _add_rig_emulator_parser(sub)
+
+    p = sub.add_parser("router", help="run a Zenoh router in this process", add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_router)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["router"]:  # argparse's REMAINDER refuses a leading --flag: hand the rest over as is
+        return cmd_router(argparse.Namespace(rest=argv[1:]))
+    args = build_parser().parse_args(argv)
+    if argv[:1] in (["run"], ["up"]):  # the commands that start services for a session
+        _stop_on_sigterm()
+    try:
+        return args.func(args)
+    except _known_errors() as exc:
+        print(f"hil: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # a failure nobody foresaw: still one line and a non-zero status
+        if os.environ.get("HIL_TRACEBACK"):
+            raise
+        print(f"hil {argv[0]}: FAILED: {type(exc).__name__}: {exc} (HIL_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""Named values <-> protobuf bytes: the one place the message contract is filled in.
+
+The same functions serve `hil sim` and the services, so a recording is the same whichever
+produced it.
+"""
+from __future__ import annotations
+
+import math
+
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+from hil.messages import (
+    ControllerStatus,
+    Event,
+    Header,
+    PlantMeasurement,
+    PlantState,
+    PlatformState,
+    ValveCommand,
+)
+from hil.messages.fastpb import encoder, fixed_reader
+from hil.plant import model as plant_model
+from hil.plant.sensors import Measurement
+from hil.safety import state_machine as safety
+
+# The hot encoders (five messages per control period): fixed shapes, see hil/messages/fastpb.py.
+_header = encoder(Header)
+_platform_state = encoder(PlatformState, position=3, orientation_rpy=3, velocity=6, acceleration=6, leg_length=6)
+_plant_measurement = encoder(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3,
+                             platform_leg_length=6)
+_plant_state = encoder(PlantState, q=4, qd=4, tool_local=2, tool_global=2, u_applied=3, spool=3, p_piston=3,
+                       cylinder_position=3, payload_global=2)
+_valve_command = encoder(ValveCommand, u=3)
+_controller_status = encoder(ControllerStatus, x_ref=2, xd_ref=2, qd_ref=3, tool_measured=2)
+
+
+def header(t_s: float, seq: int, boot: str, publish_time_ns: int) -> bytes:
+    """The encoded Header every message of ours carries."""
+    return _header(t_s, seq, boot, publish_time_ns)
+
+
+def platform_state(hdr: bytes, st, profile_name: str, ramping: bool) -> bytes:
+    pose = st.pose
+    return _platform_state(
+        hdr, st.heave_m, st.heave_rate_mps, st.heave_accel_mps2, (pose.x_m, pose.y_m, pose.z_m),
+        (pose.roll_rad, pose.pitch_rad, pose.yaw_rad), st.velocity.as_tuple(), st.acceleration.as_tuple(),
+        st.leg_lengths_m, profile_name, ramping,
+    )
+
+
+def plant_measurement(hdr: bytes, m, arm_state: str) -> bytes:
+    return _plant_measurement(
+        hdr, m.encoder_counts, m.joint_angles_rad, m.telescope_m, m.gyro_radps, m.specific_force_mps2,
+        m.piston_pressure_Pa, m.leg_lengths_m, arm_state,
+    )
+
+
+def plant_state(hdr: bytes, tr, u_applied, heave: tuple[float, float, float], arm_state: str, lhv_open: bool) -> bytes:
+    return _plant_state(
+        hdr, tr.q, tr.qd, tr.tool_local, tr.tool_global, u_applied, tr.spool, tr.p_piston, tr.cylinder_position,
+        heave[0], heave[1], heave[2], arm_state, lhv_open, tr.payload_global,
+    )
+
+
+def valve_command(hdr: bytes, out) -> bytes:
+    return _valve_command(hdr, out.u, out.measurement_seq)
+
+
+def controller_status(hdr: bytes, out, swing_damping: str) -> bytes:
+    return _controller_status(
+        hdr, out.x_ref, out.xd_ref, out.qd_ref, out.lqr_accel, out.lqr_velocity, out.lqr_offset, out.q4_estimate,
+        out.q4_rate_estimate, out.tool_measured, out.valve_scale, swing_damping,
+    )
+
+
+def event(hdr: bytes, source: str, kind: str, detail: str) -> bytes:
+    msg = Event(source=source, kind=kind, detail=detail)
+    msg.header.ParseFromString(hdr)
+    return msg.SerializeToString()
+
+
+def decode_valve_command(payload: bytes) -> ValveCommand:
+    msg = ValveCommand()
+    msg.ParseFromString(payload)
+    return msg
+
+
+def _stamp(msg, t_ns: int) -> None:
+    msg.timestamp.seconds = t_ns // 1_000_000_000
+    msg.timestamp.nanos = t_ns % 1_000_000_000
+
+
+def platform_transform(t_ns: int, pose) -> bytes:
+    """foxglove.FrameTransform world -> platform (rerun shows it as a Transform3D)."""
+    msg = FrameTransform(parent_frame_id="world", child_frame_id="platform")
+    _stamp(msg, t_ns)
+    msg.translation.x, msg.translation.y, msg.translation.z = pose.x_m, pose.y_m, pose.z_m
+    cr, sr = math.cos(pose.roll_rad / 2), math.sin(pose.roll_rad / 2)
+    cp, sp = math.cos(pose.pitch_rad / 2), math.sin(pose.pitch_rad / 2)
+    cy, sy = math.cos(pose.yaw_rad / 2), math.sin(pose.yaw_rad / 2)
+    msg.rotation.w = cr * cp * cy + sr * sp * sy
+    msg.rotation.x = sr * cp * cy - cr * sp * sy
+    msg.rotation.y = cr * sp * cy + sr * cp * sy
+    msg.rotation.z = cr * cp * sy - sr * sp * cy
+    return msg.SerializeToString()
+
+
+def crane_scene(t_ns: int, q: tuple[float, ...], l1_m: float, l2_m: float, lc_m: float) -> bytes:
+    """foxglove.SceneUpdate: links and payload as line strips in the platform frame (x1 -> x, x2 -> z)."""
+    q1, q2, q3, q4 = q
+    j2 = (l1_m * math.cos(q1), l1_m * math.sin(q1))
+    reach = l2_m + q3
+    tool = (j2[0] + reach * math.cos(q1 - q2), j2[1] + reach * math.sin(q1 - q2))
+    payload = (tool[0] + lc_m * math.sin(q4), tool[1] - lc_m * math.cos(q4))
+    scene = SceneUpdate()
+    entity = scene.entities.add()
+    _stamp(entity, t_ns)
+    entity.frame_id = "platform"
+    entity.id = "crane"
+    entity.frame_locked = True
+    strip = entity.lines.add()
+    strip.type = 0  # LINE_STRIP
+    strip.thickness = 0.04
+    strip.scale_invariant = False
+    strip.pose.orientation.w = 1.0
+    strip.color.r, strip.color.g, strip.color.b, strip.color.a = 0.95, 0.6, 0.1, 1.0
+    for x, z in ((0.0, 0.0), j2, tool, payload):
+        pt = strip.points.add()
+        pt.x, pt.z = x, z
+    sphere = entity.spheres.add()
+    sphere.pose.position.x, sphere.pose.position.z = payload
+    sphere.pose.orientation.w = 1.0
+    sphere.size.x = sphere.size.y = sphere.size.z = 0.12
+    sphere.color.r, sphere.color.g, sphere.color.b, sphere.color.a = 0.2, 0.5, 0.9, 1.0
+    return scene.SerializeToString()
+
+
+# -- wire -> the cores' values (what the plant adapter's backends take in) --------------------
+def tilt_of(msg: PlatformState) -> plant_model.DeckTilt:
+    """The deck rotation the plant feels from a platform/state message (level if it carries no pose)."""
+    if len(msg.orientation_rpy) < 3 or len(msg.velocity) < 6 or len(msg.acceleration) < 6:
+        return plant_model.LEVEL
+    return plant_model.deck_tilt(msg.orientation_rpy[0], msg.orientation_rpy[1], msg.velocity[4], msg.acceleration[4])
+
+
+def command_in(payload: bytes) -> tuple[safety.CommandIn, int]:
+    """The command as the state machine sees it, and its measurement_seq (-1 if undecodable)."""
+    try:
+        msg = ValveCommand.FromString(payload)
+    except Exception as exc:  # a payload of another schema: refused and counted, never applied
+        return safety.CommandIn(float("nan"), (), -1, f"not a heave_hil.ValveCommand: {exc}"), -1
+    if not msg.HasField("header"):
+        return safety.CommandIn(float("nan"), tuple(msg.u), -1, "no header"), -1
+    return safety.CommandIn(msg.header.t, tuple(msg.u), msg.header.seq), msg.measurement_seq
+
+
+def measurement_of(msg: PlantMeasurement) -> Measurement:
+    """The named measurement a PlantMeasurement carries (no MRU field on the wire: NaN)."""
+    return Measurement(
+        t_s=msg.header.t, encoder_counts=tuple(msg.encoder_counts), joint_angles_rad=tuple(msg.joint_angle),
+        telescope_m=msg.telescope_position, gyro_radps=msg.pendulum_gyro_rate,
+        specific_force_mps2=tuple(msg.pendulum_specific_force), piston_pressure_Pa=tuple(msg.p_piston),
+        leg_lengths_m=tuple(msg.platform_leg_length), mru_heave_m=math.nan,
+    )
+
+
+# The doubles of a measurement as hil.messages.codec lays them out (joint_angle 2, telescope, gyro, specific force 2,
+# p_piston 3, leg lengths 6): one struct read instead of five repeated-field copies (~2 against ~4 us).
+_measurement_doubles = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3,
+                                    platform_leg_length=6)
+
+
+def measurement_from(msg: PlantMeasurement, payload: bytes) -> Measurement:
+    """measurement_of(msg), read from the payload's fixed block when it has hil.messages.codec's layout."""
+    d = _measurement_doubles(payload)
+    if d is None:  # another writer's layout (a fault's re-stamped payload, a foreign tool): the generic path
+        return measurement_of(msg)
+    return Measurement(msg.header.t, tuple(msg.encoder_counts), d[0:2], d[2], d[3], d[4:6], d[6:9], d[9:15], math.nan)

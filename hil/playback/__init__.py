@@ -1,0 +1,1 @@
+"""Playing sessions back: replay of a recording, and the live rerun viewer."""

@@ -1,0 +1,129 @@
+"""One session's MCAP: the sink that writes it and the loader that reads it back for metrics.
+
+Topics are the Zenoh key expressions (hil/<session>/<service>/<stream>); the visual streams
+use Foxglove's schemas so Foxglove and rerun open the file natively.
+"""
+from __future__ import annotations
+
+import json
+import platform as host_platform
+import socket
+import subprocess
+import time
+import uuid
+from pathlib import Path
+
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+from hil.messages import (
+    SCHEMA_VERSION,
+    ControllerStatus,
+    Event,
+    PlantMeasurement,
+    PlantState,
+    PlatformState,
+    ValveCommand,
+    codec,
+)
+from hil.recording.offload import RecorderProcess
+from hil.recording.writer import McapRecorder
+
+METADATA_NAME = "hil.session"
+VIZ_DECIMATION = 10  # 3-D streams at 1/10 of the control rate (20 Hz) is smooth enough to watch
+
+STREAM_TYPES = {
+    "platform/state": PlatformState,
+    "plant/measurement": PlantMeasurement,
+    "plant/state": PlantState,
+    "controller/command": ValveCommand,
+    "controller/status": ControllerStatus,
+    "events": Event,
+    "viz/platform": FrameTransform,
+    "viz/crane": SceneUpdate,
+}
+
+
+def topic(session: str, stream: str) -> str:
+    return f"hil/{session}/{stream}"
+
+
+def git_revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=Path(__file__).resolve().parent, timeout=5).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def session_metadata(config: dict, mode: str) -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        pkg = version("heave-hil")
+    except PackageNotFoundError:
+        pkg = "unknown"
+    return {
+        "config": json.dumps(config, sort_keys=True),
+        "mode": mode,
+        "schema_version": str(SCHEMA_VERSION),
+        "package_version": pkg,
+        "git_revision": git_revision(),
+        "hosts": json.dumps({socket.gethostname(): {"python": host_platform.python_version()}}),
+        "clock_offsets_ns": json.dumps({socket.gethostname(): 0}),
+    }
+
+
+class McapSink:
+    """Writes every control period of an in-process session as the distributed services would."""
+
+    def __init__(self, path: Path | str, session: str, config: dict, swing_damping: str, geometry: tuple[float, float, float],
+                 mode: str = "sim", epoch_ns: int | None = None, offload: bool = True):
+        self.path = Path(path)
+        self.session = session
+        self.swing_damping = swing_damping
+        self.geometry = geometry  # L1, L2, Lc for the 3-D drawing
+        self.boot = uuid.uuid4().hex[:12]
+        self.epoch_ns = time.time_ns() if epoch_ns is None else epoch_ns
+        # In-process sessions hand the MCAP work to a child process (another core).
+        self.recorder = RecorderProcess(self.path) if offload else McapRecorder(self.path, validate_payloads=False)
+        self.topics = {name: topic(session, name) for name in STREAM_TYPES}
+        for name, cls in STREAM_TYPES.items():
+            self.recorder.add_channel(self.topics[name], cls)
+        self.recorder.add_metadata(METADATA_NAME, session_metadata(config, mode))
+        self._next_event_seq = 0  # events/ seq: after the ones written with an explicit seq
+
+    def stamp(self, t_s: float) -> int:
+        return self.epoch_ns + int(round(t_s * 1e9))
+
+    def period(self, p) -> None:
+        t_ns = self.stamp(p.t_s)
+        hdr = codec.header(p.t_s, p.k, self.boot, t_ns)
+        tp = self.topics
+        w = self.recorder.write
+        plat = p.platform
+        w(tp["platform/state"], codec.platform_state(hdr, plat, "", False), t_ns, t_ns, p.k)
+        w(tp["plant/measurement"], codec.plant_measurement(hdr, p.measurement, p.arm_state), t_ns, t_ns, p.k)
+        w(tp["plant/state"], codec.plant_state(hdr, p.truth, p.u_applied,
+                                              (plat.heave_m, plat.heave_rate_mps, plat.heave_accel_mps2),
+                                              p.arm_state, p.load_holding_open), t_ns, t_ns, p.k)
+        w(tp["controller/command"], codec.valve_command(hdr, p.command), t_ns, t_ns, p.k)
+        w(tp["controller/status"], codec.controller_status(hdr, p.command, self.swing_damping), t_ns, t_ns, p.k)
+        if p.k % VIZ_DECIMATION == 0:
+            w(tp["viz/platform"], codec.platform_transform(t_ns, plat.pose), t_ns, t_ns)
+            w(tp["viz/crane"], codec.crane_scene(t_ns, p.truth.q, *self.geometry), t_ns, t_ns)
+        for ev in p.events:  # the adapter's events of the period, as the service sends them
+            self.event(p.t_s, self._next_event_seq, "plant", ev.kind, ev.detail)
+
+    def event(self, t_s: float, seq: int, source: str, kind: str, detail: str) -> None:
+        self._next_event_seq = max(self._next_event_seq, seq + 1)
+        t_ns = self.stamp(t_s)
+        self.recorder.write(self.topics["events"], codec.event(codec.header(t_s, seq, self.boot, t_ns), source, kind, detail),
+                            t_ns, t_ns, seq)
+
+    def close(self) -> None:
+        self.recorder.close()
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be reviewed (missing streams or metadata), with what is missing."""

@@ -1,0 +1,100 @@
+"""A session as named numpy columns, whether collected in memory or read from a recording (load_session)."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hil.recording.reader import open_recording
+from hil.recording.session_file import METADATA_NAME, RecordingError, topic
+from hil.scenario.schema import Scenario
+
+
+@dataclass(frozen=True)
+class SessionSeries:
+    t_s: np.ndarray  # (n,)
+    q: np.ndarray  # (n, 4) true joints
+    tool_global_m: np.ndarray  # (n, 2)
+    tool_local_m: np.ndarray  # (n, 2)
+    heave_m: np.ndarray  # (n,)
+    x_ref_local_m: np.ndarray  # (n, 2) the controller's reference, with the compensation
+    lqr_accel_mps2: np.ndarray
+    lqr_velocity_mps: np.ndarray
+    lqr_offset_m: np.ndarray
+    q4_estimate_rad: np.ndarray
+    u: np.ndarray  # (n, 3)
+    valve_scale: np.ndarray
+
+
+# A collected row: t | q 4 | tool_global 2 | tool_local 2 | heave | x_ref 2 | lqr 3 | q4 estimate | u 3 | valve scale
+ROW_WIDTH = 20
+
+
+class SeriesCollector:
+    """A Sink that keeps the columns metrics need (the 'metrics only' mode for sweeps), up to n periods."""
+
+    def __init__(self, n: int):
+        self._cap = n
+        self._rows: list[tuple] = []  # one flat tuple per period: appending is cheaper than numpy row writes
+
+    @property
+    def n(self) -> int:
+        return len(self._rows)
+
+    def period(self, p) -> None:
+        if len(self._rows) >= self._cap:
+            return
+        tr = p.truth
+        c = p.command
+        self._rows.append((p.t_s, *tr.q, *tr.tool_global, *tr.tool_local, p.platform.heave_m, *c.x_ref, c.lqr_accel,
+                           c.lqr_velocity, c.lqr_offset, c.q4_estimate, *c.u, c.valve_scale))
+
+    def series(self) -> SessionSeries:
+        return series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH))
+
+
+def series_of_rows(a: np.ndarray) -> SessionSeries:
+    """SessionSeries of an (n, ROW_WIDTH) array of SeriesCollector rows."""
+    return SessionSeries(a[:, 0].copy(), a[:, 1:5].copy(), a[:, 5:7].copy(), a[:, 7:9].copy(), a[:, 9].copy(),
+                         a[:, 10:12].copy(), a[:, 12].copy(), a[:, 13].copy(), a[:, 14].copy(), a[:, 15].copy(),
+                         a[:, 16:19].copy(), a[:, 19].copy())
+
+
+def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, object]:
+    """A recording's series, its scenario (from the metadata), the resolved config, the Recording."""
+    from hil.config import load_typed
+
+    with open(path, "rb") as f:
+        if f.read(8) != b"\x89MCAP0\r\n":
+            raise RecordingError(f"{path}: not an MCAP file (its first bytes are not the MCAP magic)")
+    rec = open_recording(path)
+    meta = rec.metadata.get(METADATA_NAME)
+    if meta is None or "config" not in meta:
+        raise RecordingError(f"{path}: no '{METADATA_NAME}' metadata with a 'config' key: not a heave-hil session")
+    config = json.loads(meta["config"])
+    scenario = load_typed(Scenario, config["scenario"], source=f"{path} metadata")
+    session = scenario.recording.session
+    needed = {name: topic(session, name) for name in ("plant/state", "controller/status")}
+    for name, tp in needed.items():
+        if tp not in rec.topics:
+            raise RecordingError(f"{path}: the stream {tp} is missing (streams: {', '.join(rec.topics)})")
+    ps = rec.stream(needed["plant/state"])
+    cs = rec.stream(needed["controller/status"])
+    n = min(len(ps), len(cs))
+    series = SessionSeries(
+        t_s=np.asarray(ps["header.t"][:n]),
+        q=np.asarray(ps["q"][:n]),
+        tool_global_m=np.asarray(ps["tool_global"][:n]),
+        tool_local_m=np.asarray(ps["tool_local"][:n]),
+        heave_m=np.asarray(ps["heave"][:n]),
+        x_ref_local_m=np.asarray(cs["x_ref"][:n]),
+        lqr_accel_mps2=np.asarray(cs["lqr_accel"][:n]),
+        lqr_velocity_mps=np.asarray(cs["lqr_velocity"][:n]),
+        lqr_offset_m=np.asarray(cs["lqr_offset"][:n]),
+        q4_estimate_rad=np.asarray(cs["q4_estimate"][:n]),
+        u=np.asarray(ps["u_applied"][:n]),
+        valve_scale=np.asarray(cs["valve_scale"][:n]),
+    )
+    return series, scenario, config, rec

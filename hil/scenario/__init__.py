@@ -1,0 +1,1 @@
+"""Scenarios: the typed schema, timed events, profile files, and building a session's setup from them."""

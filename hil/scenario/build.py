@@ -1,0 +1,210 @@
+"""From a loaded scenario to the objects a session runs: plant truth, controller design, platform."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import platform_motion as pm
+from crane_controller import (
+    ControllerParams,
+    NominalModel,
+    design,
+    plan_move,
+    workspace,
+)
+from crane_controller.actuator import JointPidGains
+from crane_controller.estimator import EstimatorGains
+from crane_controller.model import (
+    CraneGeometry,
+    HydraulicModel,
+    PayloadModel,
+    RevoluteCylinderMount,
+)
+from crane_controller.trajectory import MinimumJerkMove, SwingFreeMove, hold
+from hil.config import ConfigError, merge
+from hil.plant.model import PlantParams
+from hil.plant.params import REFERENCE_RIG_FILE, Rig, load_rig
+from hil.scenario.events import compose_motion, spec_name
+from hil.scenario.profile_files import load_mcap_record
+from hil.scenario.schema import LoadedScenario, Scenario
+from platform_motion.profile_spec import build_profile, check_motion
+from platform_motion.schedule import MotionSchedule
+
+PLATFORM_GEOMETRY = {"EM1500": pm.EM1500_GEOMETRY, "EM8000": pm.EM8000_GEOMETRY}
+PLATFORM_ENVELOPE = {"EM1500": pm.EM1500_ENVELOPE, "EM8000": pm.EM8000_ENVELOPE}
+
+
+@dataclass(frozen=True)
+class SessionSetup:
+    loaded: LoadedScenario
+    rig: Rig
+    plant: PlantParams
+    plant_packed: np.ndarray
+    controller: ControllerParams
+    platform_geometry: pm.StewartGeometry
+    profile: pm.HeaveProfile  # the whole session's motion: schedule.motion
+    move: MinimumJerkMove | SwingFreeMove
+    initial_q: tuple[float, float, float, float]
+    schedule: MotionSchedule | None = None  # the base profile and the scenario's inject/stop events
+
+    @property
+    def envelope(self) -> pm.Envelope:
+        return PLATFORM_ENVELOPE[self.scenario.platform.geometry]
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.loaded.scenario
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.rig.timing.control_rate_hz
+
+    @property
+    def plant_dt_s(self) -> float:
+        return 1.0 / self.rig.timing.plant_rate_hz
+
+
+def nominal_model(rig: Rig) -> NominalModel:
+    """The controller's own model: the rig's nominal numbers, never the perturbed plant."""
+    g = rig.geometry
+    return NominalModel(
+        geometry=CraneGeometry(
+            g.link1_length_m, g.link2_length_m, g.q_min, g.q_max,
+            RevoluteCylinderMount(g.cylinder1.a_m, g.cylinder1.b_m, g.cylinder1.phi_rad),
+            RevoluteCylinderMount(g.cylinder2.a_m, g.cylinder2.b_m, g.cylinder2.phi_rad),
+        ),
+        payload=PayloadModel(rig.payload.com_distance_m, rig.payload.mass_kg, rig.payload.inertia_com_kgm2,
+                             rig.payload.damping_Nms),
+        hydraulics=HydraulicModel(
+            supply_pressure_Pa=rig.hydraulics.supply_pressure_Pa,
+            valve_nominal_flow_m3ps=(rig.valves.nominal_flow_m3ps,) * 3,
+            valve_nominal_drop_Pa=rig.valves.nominal_drop_Pa,
+            piston_area_m2=rig.cylinders.piston_area_m2,
+            spool_natural_freq_hz=rig.valves.spool_natural_freq_hz,
+            spool_damping=rig.valves.spool_damping,
+            bulk_modulus_Pa=rig.hydraulics.bulk_modulus_Pa,
+            dead_volume_m3=tuple(float(v) for v in rig.cylinders.dead_volume_m3),
+            coulomb_friction_N=tuple(float(v) for v in rig.cylinders.coulomb_friction_N),
+            viscous_friction_Nspm=tuple(float(v) for v in rig.cylinders.viscous_friction_Nspm),
+            friction_smoothing_mps=tuple(float(v) for v in rig.cylinders.friction_smoothing_mps),
+        ),
+        imu_distance_m=rig.sensors.imu_distance_m,
+        encoder_counts_per_rev=rig.sensors.encoder_counts_per_rev,
+    )
+
+
+def controller_params(sc: Scenario, rig: Rig) -> ControllerParams:
+    c = sc.controller
+    return ControllerParams(
+        model=nominal_model(rig),
+        rate_hz=rig.timing.control_rate_hz,
+        kp_per_s=c.kp_per_s,
+        kd=c.kd,
+        velocity_lower=tuple(-v for v in c.velocity_limits),
+        velocity_upper=c.velocity_limits,
+        null_space_gain=c.null_space_gain,
+        pid=JointPidGains(c.pid_kp_per_s, c.pid_ki_per_s2, c.pid_kd, c.pid_integral_limit),
+        swing_damping=c.swing_damping,
+        paper_lqr_q=c.paper_lqr_q,
+        paper_lqr_r=c.paper_lqr_r,
+        lqr4_q=c.lqr4_q,
+        lqr4_r=c.lqr4_r,
+        estimator=EstimatorGains(c.estimator_angle_gain, c.estimator_bias_gain,
+                                 accel_bias_per_s=c.estimator_accel_bias_per_s,
+                                 gyro_bias_still_per_s=c.estimator_gyro_bias_still_per_s,
+                                 align_s=c.estimator_align_s),
+        swing_free_ramp=c.swing_free_ramp,
+        swing_free_lag_compensation=c.swing_free_lag_compensation,
+        friction_compensation=c.friction_compensation,
+        path_lead_s=c.path_lead_s,
+    )
+
+
+def inverse_kinematics(rig: Rig, point_m: tuple[float, float], q3_m: float, source: str) -> tuple[float, float, float]:
+    """Joints for a local tool point with the telescope at q3 (link 2 folded down: q2 > 0)."""
+    g = rig.geometry
+    l1, reach = g.link1_length_m, g.link2_length_m + q3_m
+    r2 = point_m[0] ** 2 + point_m[1] ** 2
+    c2 = (r2 - l1 * l1 - reach * reach) / (2.0 * l1 * reach)
+    if not -1.0 <= c2 <= 1.0:
+        raise ConfigError(source, "task.point_m", f"{list(point_m)} m is out of the crane's reach with q3 = {q3_m} m")
+    q2 = math.acos(c2)
+    q1 = math.atan2(point_m[1], point_m[0]) + math.atan2(reach * math.sin(q2), l1 + reach * math.cos(q2))
+    q = (q1, q2, q3_m)
+    for i, name in enumerate(("q1", "q2", "q3")):
+        if not g.q_min[i] <= q[i] <= g.q_max[i]:
+            raise ConfigError(source, "task.point_m",
+                              f"{list(point_m)} m needs {name} = {q[i]:.4f}, outside [{g.q_min[i]}, {g.q_max[i]}]")
+    return q
+
+
+def spec_profile(loaded: LoadedScenario) -> pm.HeaveProfile:
+    """The profile of a scenario's [platform.spec] table; its relative files start at the scenario's directory."""
+    spec = loaded.scenario.platform.spec
+    if spec is None:
+        raise ConfigError(loaded.source, "platform.spec", "platform.profile = 'spec' needs a [platform.spec] table "
+                          "(kind = \"sine\" | \"multisine\" | \"jonswap\" | \"pm\" | \"csv\" | \"mcap\", ...)")
+    return build_profile(spec, base_dir=Path(loaded.source).resolve().parent, mcap_loader=load_mcap_record)
+
+
+def build(loaded: LoadedScenario) -> SessionSetup:
+    sc = loaded.scenario
+    rig_file = sc.rig_file or REFERENCE_RIG_FILE
+    rig = load_rig(rig_file, loaded.rig_patch, patch_source=loaded.source)  # the controller's nominal model
+    true_rig = rig if not loaded.plant_rig_patch else load_rig(
+        rig_file, merge(loaded.rig_patch, loaded.plant_rig_patch, patch_source=loaded.source), patch_source=loaded.source)
+    plant = PlantParams(true_rig, sc.plant.valve_flow_scale, sc.plant.payload_mass_scale)
+    if sc.platform.profile == "sine" and sc.platform.amplitude_m > 0.0:
+        profile: pm.HeaveProfile = pm.SineHeave(
+            sc.platform.amplitude_m, sc.platform.frequency_hz, sc.platform.phase_rad,
+            ramp_in_s=sc.platform.ramp_s, start_s=sc.platform.start_s,
+        )
+    elif sc.platform.profile == "spec":
+        profile = spec_profile(loaded)
+    else:
+        profile = pm.NeutralHeave()
+    if sc.platform.spec is not None and sc.platform.profile != "spec":
+        raise ConfigError(loaded.source, "platform.spec", f"is given but platform.profile is {sc.platform.profile!r}, "
+                          "not 'spec'; set profile = \"spec\" or remove the table")
+    geometry = PLATFORM_GEOMETRY[sc.platform.geometry]
+    envelope = PLATFORM_ENVELOPE[sc.platform.geometry]
+    base_name = spec_name(sc.platform.spec) if sc.platform.profile == "spec" else type(profile).__name__
+    schedule = MotionSchedule(profile, base_name)
+    switches = [ev for ev in sc.events if ev.kind in ("inject", "stop")]
+    first_switch_s = min((ev.at_s for ev in switches), default=sc.duration_s)
+    # Checked before anything moves: over the session (up to the first switch, which checks the rest
+    # itself), at the control rate, with roll and pitch where the profile has them.
+    check = check_motion if sc.platform.profile == "spec" or switches else pm.check_profile
+    violation = check(envelope, geometry, profile, rate_hz=rig.timing.control_rate_hz,
+                      end_s=sc.duration_s if not switches else first_switch_s)
+    if violation is not None:
+        raise pm.EnvelopeError(violation)
+    if switches:
+        schedule = compose_motion(loaded, profile, base_name, geometry, envelope, 1.0 / rig.timing.control_rate_hz)
+        profile = schedule.motion
+    for i, ev in enumerate(sc.events):
+        if ev.kind == "setpoint":
+            g = rig.geometry
+            why = workspace.why_unreachable(g.link1_length_m, g.link2_length_m, g.q_min, g.q_max, ev.target_m,
+                                            workspace.heave_range(profile, sc.duration_s))
+            if why:
+                raise ConfigError(loaded.source, f"events[{i}].target_m", why)
+    t = sc.task
+    move = MinimumJerkMove(t.point_m, t.end_m, t.move_start_s, t.move_duration_s) if t.kind == "line" else hold(t.point_m)
+    heave0 = profile.sample(0.0).heave_m
+    q = inverse_kinematics(rig, (t.point_m[0], t.point_m[1] - heave0), sc.plant.initial_q3_m, loaded.source)
+    if t.kind == "line":
+        inverse_kinematics(rig, t.end_m, sc.plant.initial_q3_m, loaded.source)  # the end must be reachable too
+    ctrl = controller_params(sc, rig)
+    return SessionSetup(
+        loaded=loaded, rig=rig, plant=plant, plant_packed=plant.packed(), controller=ctrl,
+        platform_geometry=geometry, profile=profile, move=plan_move(ctrl, move),
+        initial_q=(q[0], q[1], q[2], math.radians(sc.plant.initial_q4_deg)), schedule=schedule,
+    )
+
+
+def controller_design(setup: SessionSetup):
+    return design(setup.controller)

@@ -1,0 +1,264 @@
+"""`hil sim` as one numba-compiled closed loop: hil.sim.loop.run's session, bit for bit, from the same code.
+
+What does not depend on the plant is computed first, per chunk of periods, in Python with the functions
+hil.sim.loop.run calls (the platform's states, the move's reference and planned lean with the setpoints on
+their ticks, the noise of every source drawn from its seeded stream in the order sense() draws it, the
+heave the controller reads from the noisy leg lengths); then one compiled call runs the chunk's periods:
+the sensors (hil.plant.sensors.readings), the controller (crane_controller.controller.step_on, compiled
+by hil.sim.compiled_controller), the ground truth and the plant (the RK4 kernel of hil.plant.dynamics), and
+writes every period's record. Metrics only, the records are the series; with a sink (the recording),
+each record becomes hil.sim.loop.run's Period again (tests/test_sim_compiled.py, and the lockstep tests
+compare whole recordings). What it cannot play returns None from `run` (`unsupported` says why) and the
+caller runs hil.sim.loop.run.
+"""
+from __future__ import annotations
+
+import gc
+import hashlib
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+import crane_controller as cc
+import platform_motion as pm
+from crane_controller import controller
+from crane_controller.controller import ControllerOutput
+from crane_controller.trajectory import ToolReference
+from hil.plant import dynamics as dyn
+from hil.plant import model as plant_model
+from hil.plant.sensors import Measurement, readings
+from hil.review.series import SessionSeries
+from hil.scenario.build import SessionSetup
+from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
+from hil.sim import compiled_controller
+from hil.sim.loop import (
+    Period,
+    SimResult,
+    Sink,
+    Timings,
+    make_noise,
+    transport_delay_steps,
+)
+
+CHUNK_PERIODS = 2000  # periods per compiled call: bounds the precomputed arrays, lets progress see the session
+
+# Per-period noise columns, in the order sense() hands them to readings().
+N_DRAWS = 7
+D_TELESCOPE, D_PRESSURE0, D_PRESSURE1, D_PRESSURE2, D_GYRO, D_ACCEL0, D_ACCEL1 = range(N_DRAWS)
+
+# A period's record: t | measurement (what readings() gives) | command | truth (dynamics.truth_vector).
+R_T = 0
+R_COUNTS, R_JOINTS, R_TELESCOPE, R_GYRO, R_FORCE, R_PRESSURE = 1, 3, 5, 6, 7, 9
+R_U, R_X_REF, R_XD_REF, R_QD_REF, R_LQR, R_Q4E, R_TOOL, R_SCALE = 12, 15, 17, 19, 22, 25, 27, 29
+R_TRUTH = 30  # lqr: accel, velocity, offset; q4e: angle, rate
+RECORD_WIDTH = R_TRUTH + dyn.N_TRUTH
+
+
+def unsupported(setup: SessionSetup) -> list[str]:
+    """Why this session needs the Python loop (empty: the compiled loop plays it)."""
+    sc = setup.scenario
+    why = [f"{e} needs the services" for e in process_only_events(setup.loaded)]
+    if any(ev.kind == "sensor_fault" for ev in sc.events):
+        why.append("sensor faults")
+    if transport_delay_steps(setup):
+        why.append("a transport delay")
+    if sc.plant.mru_grade_heave:
+        why.append("MRU-grade heave")
+    return why
+
+
+class OpenLoop:
+    """What a session's periods get that does not depend on the plant, chunk by chunk (arrays over k)."""
+
+    def __init__(self, setup: SessionSetup):
+        self.setup = setup
+        self.noise = make_noise(setup)  # its streams continue from chunk to chunk
+        self.setpoints = setpoint_ticks(setup.loaded, setup.control_dt_s)
+        self.ctrl = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)  # carries the move only
+
+    def chunk(self, k0: int, k1: int) -> None:
+        """Periods k0 .. k1 - 1 (the platform also at k1: the plant's step ends there)."""
+        setup, dt_c, n = self.setup, self.setup.control_dt_s, k1 - k0
+        # The platform at t = 0, then at t_{k-1} + dt, as hil.sim.loop.run computes them (not k dt).
+        self.times = [0.0 if k == 0 else (k - 1) * dt_c + dt_c for k in range(k0, k1 + 1)]
+        self.platform = plat = pm.platform_states(setup.profile, setup.platform_geometry, self.times)
+        tilt = plant_model.deck_tilt(plat.roll_rad, plat.pitch_rad, plat.pitch_rate_radps, plat.pitch_accel_radps2)
+        self.base = plant_model.base_vectors(plat.heave_accel_mps2, tilt)
+        self.heave_m, self.deck_angle_rad = plat.heave_m, tilt.angle_rad
+        self.heave_rate_mps, self.heave_accel_mps2 = plat.heave_rate_mps, plat.heave_accel_mps2
+
+        noise, spec = self.noise, setup.rig.sensors
+        self.draws = np.zeros((n, N_DRAWS))
+        legs = plat.leg_lengths_m[:n]
+        if noise.enabled:
+            st = noise.streams
+            self.draws[:, D_TELESCOPE] = spec.telescope_noise_m * st["telescope_pot"].block(n)
+            self.draws[:, D_PRESSURE0:D_PRESSURE2 + 1] = spec.pressure_noise_Pa * st["pressure"].block(3 * n).reshape(n, 3)
+            self.draws[:, D_GYRO] = spec.gyro_noise_radps * st["imu_gyro"].block(n)
+            self.draws[:, D_ACCEL0:D_ACCEL1 + 1] = spec.accel_noise_mps2 * st["imu_accel"].block(2 * n).reshape(n, 2)
+            legs = legs + spec.leg_length_noise_m * st["leg_length"].block(legs.size).reshape(legs.shape)
+        else:
+            legs = legs + 0.0  # sense adds draw() = 0.0 too
+        self.legs_measured = legs.tolist()
+        self.heave_measured_m = np.array([pm.heave_from_leg_lengths(setup.platform_geometry, row)
+                                          for row in self.legs_measured])
+
+        # The move's reference and planned lean, each setpoint applied on its tick as run() does.
+        rows = []
+        for k in range(k0, k1):
+            t = k * dt_c
+            if k in self.setpoints:
+                sp = self.setpoints[k]
+                self.ctrl, _move = apply_setpoint(self.ctrl, t, sp.target_m, sp.move_duration_s)
+            move = self.ctrl.move
+            ref = move.at(t)
+            rows.append((*ref.position_m, *ref.velocity_mps, *ref.accel_mps2, *move.lean(t)))
+        self.reference = np.array(rows).reshape(n, 8)  # position 2 | velocity 2 | accel 2 | lean angle, rate
+
+
+# numba's cache sees only this file's changes; what the loop compiles in from other files goes into its key
+# through the closure of _compiled_periods (numba hashes a cached closure's cell contents into the key).
+_SOURCES = ("crane_controller", "hil/sim/compiled_controller.py", "hil/plant/dynamics.py", "hil/plant/sensors.py")
+
+
+def sources_digest() -> str:
+    """sha256 over the source of everything the compiled loop is built from."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for name in _SOURCES:
+        path = root / name
+        for f in sorted(path.glob("*.py")) if path.is_dir() else [path]:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _compiled_periods(digest: str):
+    @njit(cache=True, error_model="numpy")
+    def periods(k0, x, u, ctrl, design, params, dt_p, substeps, dt_c, base, heave_m, deck_angle_rad,
+                heave_rate_mps, heave_accel_mps2, heave_measured_m, reference, draws, imu_distance_m, counts_per_rad,
+                telescope_resolution_m, gyro_bias, accel_bias0, accel_bias1, records):
+        """hil.sim.loop.run's periods k0 .. k0 + len(records) - 1 (the arrays indexed from k0); x and u (the command
+        on the valves) advance in place. Returns the controller state and the row whose plant step went
+        non-finite (-1: none)."""
+        digest  # noqa: B018 (a cell of this closure: the sources' digest keys numba's cache)
+        force = np.empty(2)
+        for i in range(len(records)):
+            k = k0 + i
+            t = k * dt_c
+            dyn.imu_specific_force(x, u, True, base[i], params, imu_distance_m, force)
+            d = draws[i]
+            counts, joints, telescope, gyro, specific_force, pressures = readings(
+                x, force[0], force[1], counts_per_rad, telescope_resolution_m, d[D_TELESCOPE], d[D_PRESSURE0],
+                d[D_PRESSURE1], d[D_PRESSURE2], gyro_bias, d[D_GYRO], accel_bias0, accel_bias1, d[D_ACCEL0],
+                d[D_ACCEL1])
+            inp = cc.ControllerInputs(t, k, joints, telescope, gyro, specific_force, pressures, heave_measured_m[i],
+                                      heave_rate_mps[i], heave_accel_mps2[i])
+            r = reference[i]
+            ctrl, out = controller.step_on(design, ctrl, inp, ToolReference((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
+                                           (r[6], r[7]))
+            rec = records[i]
+            rec[R_T] = t
+            rec[R_COUNTS], rec[R_COUNTS + 1] = counts
+            rec[R_JOINTS], rec[R_JOINTS + 1] = joints
+            rec[R_TELESCOPE], rec[R_GYRO] = telescope, gyro
+            rec[R_FORCE], rec[R_FORCE + 1] = specific_force
+            rec[R_PRESSURE], rec[R_PRESSURE + 1], rec[R_PRESSURE + 2] = pressures
+            rec[R_U], rec[R_U + 1], rec[R_U + 2] = out.u
+            rec[R_X_REF], rec[R_X_REF + 1] = out.x_ref
+            rec[R_XD_REF], rec[R_XD_REF + 1] = out.xd_ref
+            rec[R_QD_REF], rec[R_QD_REF + 1], rec[R_QD_REF + 2] = out.qd_ref
+            rec[R_LQR], rec[R_LQR + 1], rec[R_LQR + 2] = out.lqr_accel, out.lqr_velocity, out.lqr_offset
+            rec[R_Q4E], rec[R_Q4E + 1] = out.q4_estimate, out.q4_rate_estimate
+            rec[R_TOOL], rec[R_TOOL + 1] = out.tool_measured
+            rec[R_SCALE] = out.valve_scale
+            dyn.truth_vector(x, params, heave_m[i], deck_angle_rad[i], rec[R_TRUTH:])
+            u[0], u[1], u[2] = out.u
+            if not dyn.advance_moving(x, u, True, base[i], base[i + 1], params, dt_p, substeps):
+                return ctrl, i
+        return ctrl, -1
+    return periods
+
+
+_periods = _compiled_periods(sources_digest())
+
+
+def series_of(records: np.ndarray) -> SessionSeries:
+    """The series metrics read, from the periods' records."""
+    tr = records[:, R_TRUTH:]
+    col = lambda a: np.ascontiguousarray(a)  # noqa: E731 (columns as the collector gives them: contiguous)
+    return SessionSeries(col(records[:, R_T]), col(tr[:, 0:4]), col(tr[:, 10:12]), col(tr[:, 8:10]), col(tr[:, 23]),
+                         col(records[:, R_X_REF:R_X_REF + 2]), col(records[:, R_LQR]), col(records[:, R_LQR + 1]),
+                         col(records[:, R_LQR + 2]), col(records[:, R_Q4E]), col(records[:, R_U:R_U + 3]),
+                         col(records[:, R_SCALE]))
+
+
+def _emit(sink: Sink, k0: int, open_loop: OpenLoop, records: np.ndarray) -> None:
+    """Each period's record as hil.sim.loop.run's Period, to the sink."""
+    for i, v in enumerate(records.tolist()):
+        k = k0 + i
+        plat = open_loop.platform.state(i)
+        meas = Measurement(v[R_T], (int(v[R_COUNTS]), int(v[R_COUNTS + 1])), (v[R_JOINTS], v[R_JOINTS + 1]),
+                           v[R_TELESCOPE], v[R_GYRO], (v[R_FORCE], v[R_FORCE + 1]),
+                           (v[R_PRESSURE], v[R_PRESSURE + 1], v[R_PRESSURE + 2]), tuple(open_loop.legs_measured[i]),
+                           plat.heave_m + open_loop.noise.mru_error_m)
+        u = (v[R_U], v[R_U + 1], v[R_U + 2])
+        out = ControllerOutput(u, k, (v[R_X_REF], v[R_X_REF + 1]), (v[R_XD_REF], v[R_XD_REF + 1]),
+                               (v[R_QD_REF], v[R_QD_REF + 1], v[R_QD_REF + 2]), v[R_LQR], v[R_LQR + 1], v[R_LQR + 2],
+                               v[R_Q4E], v[R_Q4E + 1], (v[R_TOOL], v[R_TOOL + 1]), v[R_SCALE])
+        sink.period(Period(k, v[R_T], plat, meas, out, plant_model.truth_of_vector(v[R_TRUTH:]), u, "ARMED", True))
+
+
+def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[SimResult, SessionSeries] | None:
+    """The session's result and series, every period to `sink` too; None when `unsupported(setup)`."""
+    if unsupported(setup):
+        return None
+    dt_c = setup.control_dt_s
+    n = int(round(setup.scenario.duration_s / dt_c))
+    design = compiled_controller.mirror(cc.design(setup.controller))
+    ctrl = compiled_controller.compiled_state(cc.set_move(cc.initial_state(setup.move.start_m), setup.move))
+    params = setup.plant_packed
+    x = plant_model.initial_state(params, setup.initial_q).x.copy()
+    u = np.zeros(3)  # the command on the valves
+    records = np.empty((n, RECORD_WIDTH))
+    spec = setup.rig.sensors
+    counts_per_rad = spec.encoder_counts_per_rev / (2.0 * math.pi)
+    open_loop = OpenLoop(setup)
+    timings = Timings()
+    perf = time.perf_counter
+    wall0 = perf()  # as hil.sim.loop.run's: from the first period's work on
+    for k0 in range(0, n, CHUNK_PERIODS):
+        k1 = min(n, k0 + CHUNK_PERIODS)
+        t0 = perf()
+        gc_was_on = gc.isenabled()
+        gc.disable()  # ~10^4 acyclic temporaries: a full collection over numba's objects would cost more (~80 ms)
+        try:
+            open_loop.chunk(k0, k1)
+        finally:
+            if gc_was_on:
+                gc.enable()
+        t1 = perf()
+        ol = open_loop
+        ctrl, failed = _periods(
+            k0, x, u, ctrl, design, params, setup.plant_dt_s, setup.rig.timing.substeps, dt_c, ol.base, ol.heave_m,
+            ol.deck_angle_rad, ol.heave_rate_mps, ol.heave_accel_mps2, ol.heave_measured_m, ol.reference, ol.draws,
+            spec.imu_distance_m, counts_per_rad, spec.telescope_resolution_m, ol.noise.gyro_bias,
+            ol.noise.accel_bias[0], ol.noise.accel_bias[1], records[k0:k1])
+        t2 = perf()
+        if sink is not None:
+            _emit(sink, k0, ol, records[k0:k1] if failed < 0 else records[k0:k0 + failed + 1])
+        t3 = perf()
+        timings.precompute_s += t1 - t0
+        timings.compiled_loop_s += t2 - t1
+        timings.recording_s += t3 - t2
+        if failed >= 0:  # as plant_model.step reports it
+            t_end = (k0 + failed + 1) * dt_c
+            raise FloatingPointError(f"plant state became non-finite at t={t_end:.4f} s: {x}")
+        if progress is not None:
+            progress((k1 - 1) * dt_c)
+    timings.wall_s = perf() - wall0
+    timings.simulated_s = n * dt_c
+    return SimResult(n, timings), series_of(records)

@@ -1,0 +1,203 @@
+"""`hil sim`: one scenario in one process, the same steps the distributed services call.
+
+Per control period k (t = k dt): the platform's state at t, the sensors at t, the controller's
+command from them, then the plant integrated over [t, t + dt] with that command (after the
+modelled transport delay, the previous command stays on the valves).
+
+hil.sim.compiled plays the same periods as one compiled loop (bit for bit, from the same functions) and
+`hil sim` uses it wherever it can; this loop is the reference and plays the rest (sensor faults, delays).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Protocol
+
+import numpy as np
+
+import crane_controller as cc
+import platform_motion as pm
+from crane_controller.controller import ControllerOutput
+from hil.config import ConfigError
+from hil.plant import model as plant_model
+from hil.plant.faults import SensorFaults, sensor_fault_events
+from hil.plant.model import LEVEL, DeckTilt, PlantInputs, PlantTruth
+from hil.plant.sensors import Measurement, SensorNoise, sense
+from hil.scenario.build import SessionSetup
+from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
+
+
+class Period(NamedTuple):
+    """Everything one control period produced, in named fields (what sinks record)."""
+
+    k: int
+    t_s: float
+    platform: pm.PlatformState
+    measurement: Measurement
+    command: ControllerOutput
+    truth: PlantTruth  # at t, before the step
+    u_applied: tuple[float, float, float]
+    arm_state: str
+    load_holding_open: bool
+    events: tuple = ()  # FaultEvents of this period's sensing (a planned sensor fault began or ended)
+
+
+class Sink(Protocol):
+    def period(self, p: Period) -> None: ...
+
+
+@dataclass
+class Timings:
+    plant_s: float = 0.0
+    controller_s: float = 0.0
+    sensors_s: float = 0.0
+    recording_s: float = 0.0
+    wall_s: float = 0.0
+    simulated_s: float = 0.0
+    # The compiled loop (hil.sim.compiled) times its two phases instead of the four above:
+    precompute_s: float = 0.0  # platform states, references, noise: what does not depend on the plant
+    compiled_loop_s: float = 0.0  # sensors + controller + truth + plant, per period, in one compiled call
+
+    def real_time_factor(self) -> float:
+        return self.simulated_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+@dataclass
+class SimResult:
+    periods: int
+    timings: Timings = field(default_factory=Timings)
+
+
+def transport_delay_steps(setup: SessionSetup) -> int:
+    """Plant substeps of the modelled controller -> plant delay (the previous command stays on)."""
+    return min(setup.rig.timing.substeps, int(round(setup.scenario.transport.delay_s / setup.plant_dt_s)))
+
+
+def make_noise(setup: SessionSetup) -> SensorNoise:
+    """The run's sensor noise: one seeded stream per source (the same in every process layout)."""
+    sc = setup.scenario
+    noise = SensorNoise(sc.seed, setup.rig.sensors, enabled=sc.plant.sensor_noise, mru_grade_heave=sc.plant.mru_grade_heave)
+    faults = SensorFaults(sc.events, sc.seed, setup.rig.sensors.encoder_counts_per_rev)
+    noise.faults = faults if faults else None
+    return noise
+
+
+def sense_period(setup: SessionSetup, noise: SensorNoise, t_s: float, state: plant_model.PlantState,
+                 u_applied: tuple[float, float, float], load_holding_open: bool, heave_m: float,
+                 heave_accel_mps2: float, leg_lengths_m: tuple[float, ...], tilt: DeckTilt = LEVEL) -> Measurement:
+    """The sensors at the start of a control period, with the command currently on the valves."""
+    return sense(setup.plant_packed, setup.rig.sensors, noise, t_s, state.x, np.asarray(u_applied), load_holding_open,
+                 heave_m, heave_accel_mps2, leg_lengths_m, setup.control_dt_s, tilt)
+
+
+def platform_tilt(plat: pm.PlatformState) -> DeckTilt:
+    """The deck rotation the planar plant feels from a platform state (pitch in plane, roll out of it)."""
+    return plant_model.deck_tilt_of_pose(plat.pose, plat.velocity, plat.acceleration)
+
+
+def _tilt_between(a: DeckTilt, b: DeckTilt, f: float) -> DeckTilt:
+    """Linear across a period, like the heave acceleration."""
+    return DeckTilt(*(x0 + (x1 - x0) * f for x0, x1 in zip(a, b)))
+
+
+def controller_inputs(setup: SessionSetup, k: int, t_s: float, meas: Measurement,
+                      heave_rate_mps: float, heave_accel_mps2: float) -> cc.ControllerInputs:
+    """What the controller gets from a measurement and the platform's state at t."""
+    heave_meas = (meas.mru_heave_m if setup.scenario.plant.mru_grade_heave
+                  else pm.heave_from_leg_lengths(setup.platform_geometry, meas.leg_lengths_m))
+    # Positional, in ControllerInputs' field order (keywords cost ~1 us on this path).
+    return cc.ControllerInputs(t_s, k, meas.joint_angles_rad, meas.telescope_m, meas.gyro_radps,
+                               meas.specific_force_mps2, meas.piston_pressure_Pa, heave_meas, heave_rate_mps,
+                               heave_accel_mps2)
+
+
+def advance_plant(setup: SessionSetup, state: plant_model.PlantState, previous_u: tuple[float, float, float],
+                  u_applied: tuple[float, float, float], load_holding_open: bool,
+                  heave_accel_start_mps2: float, heave_accel_end_mps2: float, delay_steps: int,
+                  tilt_start: DeckTilt = LEVEL, tilt_end: DeckTilt = LEVEL) -> plant_model.PlantState:
+    """The plant over one control period [t, t + dt]: `previous_u` for the delay, then `u_applied`.
+
+    The heave acceleration and the deck's tilt go linearly from their start to their end values."""
+    params, dt_p, substeps = setup.plant_packed, setup.plant_dt_s, setup.rig.timing.substeps
+    a0, a1 = heave_accel_start_mps2, heave_accel_end_mps2
+    if delay_steps:
+        mid = a0 + (a1 - a0) * delay_steps / substeps
+        tilt_mid = _tilt_between(tilt_start, tilt_end, delay_steps / substeps)
+        state = plant_model.step(params, state, PlantInputs(previous_u, load_holding_open, a0, mid, tilt_start,
+                                                            tilt_mid), dt_p, delay_steps)
+        if delay_steps < substeps:
+            state = plant_model.step(params, state, PlantInputs(u_applied, load_holding_open, mid, a1, tilt_mid,
+                                                                tilt_end), dt_p, substeps - delay_steps)
+        return state
+    return plant_model.step(params, state, PlantInputs(u_applied, load_holding_open, a0, a1, tilt_start, tilt_end),
+                            dt_p, substeps)
+
+
+def warm_plant(setup: SessionSetup) -> None:
+    """The plant's and sensors' first calls (numba dispatch, its cache) before a session's clock runs.
+
+    Its own noise and state objects: the run's seeded streams are not touched."""
+    state = plant_model.initial_state(setup.plant_packed, setup.initial_q)
+    legs = pm.leg_lengths(setup.platform_geometry, pm.Pose())
+    zero_u = (0.0, 0.0, 0.0)
+    for _ in range(3):
+        sense_period(setup, make_noise(setup), 0.0, state, zero_u, True, 0.0, 0.0, legs)
+        advance_plant(setup, state, zero_u, zero_u, True, 0.0, 0.0, 1)
+        plant_model.truth(setup.plant_packed, state, 0.0)
+
+
+def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float], None] | None = None) -> SimResult:
+    sc = setup.scenario
+    unplayable = process_only_events(setup.loaded)
+    if unplayable:
+        raise ConfigError(setup.loaded.source, "events", f"{', '.join(unplayable)} need the services as processes "
+                          "over Zenoh (stream faults, a killed service): run this scenario with `hil run`")
+    setpoints = setpoint_ticks(setup.loaded, setup.control_dt_s)
+    params = setup.plant_packed
+    dt_c = setup.control_dt_s
+    delay_steps = transport_delay_steps(setup)
+    design = cc.design(setup.controller)
+    noise = make_noise(setup)
+    state = plant_model.initial_state(params, setup.initial_q)
+    ctrl = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)
+    geometry = setup.platform_geometry
+    n_periods = int(round(sc.duration_s / dt_c))
+    u_applied = (0.0, 0.0, 0.0)
+    timings = Timings()
+    perf = time.perf_counter
+    wall0 = perf()
+    plat = pm.platform_state_at(setup.profile, geometry, 0.0)
+    tilt = platform_tilt(plat)
+    for k in range(n_periods):
+        t = k * dt_c
+        plat_next = pm.platform_state_at(setup.profile, geometry, t + dt_c)
+        tilt_next = platform_tilt(plat_next)
+        t0 = perf()
+        meas = sense_period(setup, noise, t, state, u_applied, True, plat.heave_m, plat.heave_accel_mps2,
+                            plat.leg_lengths_m, tilt)
+        t1 = perf()
+        inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2)
+        if k in setpoints:  # a scenario's setpoint: the same tick as the controller service
+            ctrl, _move = apply_setpoint(ctrl, t, setpoints[k].target_m, setpoints[k].move_duration_s)
+        ctrl, out = cc.step(design, ctrl, inputs)
+        t2 = perf()
+        truth = plant_model.truth(params, state, plat.heave_m, tilt.angle_rad)
+        previous_u = u_applied
+        u_applied = out.u
+        if sink is not None:
+            sink.period(Period(k, t, plat, meas, out, truth, u_applied, "ARMED", True,
+                               tuple(sensor_fault_events(noise.faults, t))))
+        t3 = perf()
+        state = advance_plant(setup, state, previous_u, u_applied, True, plat.heave_accel_mps2,
+                              plat_next.heave_accel_mps2, delay_steps, tilt, tilt_next)
+        t4 = perf()
+        timings.sensors_s += t1 - t0
+        timings.controller_s += t2 - t1
+        timings.recording_s += t3 - t2
+        timings.plant_s += t4 - t3
+        plat, tilt = plat_next, tilt_next
+        if progress is not None and k % 200 == 0:
+            progress(t)
+    timings.wall_s = perf() - wall0
+    timings.simulated_s = n_periods * dt_c
+    return SimResult(n_periods, timings)

@@ -1,0 +1,1 @@
+"""Test hosts (network namespaces) and a delay relay: for tests and benchmarks only."""

@@ -1,0 +1,128 @@
+"""The per-period command rule (hil.safety.command_rule), over random arrival orders (Hypothesis).
+
+A model states what the period must come to without the state machine's steps: the newest acceptable
+command (by header t) is the only one that can reach the valves, every refused one is counted, one
+refused while ARMED is SAFE, a stale newest command is SAFE, and nothing leaves SAFE without an arm.
+"""
+from __future__ import annotations
+
+import math
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hil.safety.command_rule import decide_period
+from hil.safety.state_machine import (
+    INITIAL,
+    ZERO_U,
+    ArmState,
+    CommandIn,
+    OperatorRequest,
+    SafetyConfig,
+    SafetyInputs,
+    check_command,
+    step,
+)
+
+DT = 0.005
+CFG = SafetyConfig(control_period_s=DT, q_min=(0.3, 0.0, 0.0), q_max=(1.9, 2.0, 0.5), pressure_max_Pa=20e6)
+NOW = 1.0  # the period's plant time, s
+GOOD = dict(joints=(1.0, 1.0, 0.25), pressures_Pa=(10e6, 10e6, 10e6))
+
+spool = st.floats(-1.0, 1.0, allow_nan=False)
+valid = st.builds(lambda age, u, seq: CommandIn(NOW - age, u, seq),
+                  st.floats(0.0, 6 * DT), st.tuples(spool, spool, spool), st.integers(0, 10_000))
+refused = st.one_of(
+    st.builds(lambda seq: CommandIn(math.nan, (), seq, "not a heave_hil.ValveCommand"), st.integers(0, 10_000)),
+    st.builds(lambda u: CommandIn(NOW, u), st.tuples(st.floats(1.01, 1e6), spool, spool)),
+    st.builds(lambda: CommandIn(NOW, (math.nan, 0.0, 0.0))),
+    st.builds(lambda: CommandIn(NOW, (0.1, 0.2))),
+)
+period = st.lists(st.one_of(valid, refused), max_size=8)
+
+
+def armed_state():
+    """ARMED, with a fresh command applied just before this period (at NOW - DT)."""
+    state, _ = step(CFG, INITIAL, SafetyInputs(NOW - 2 * DT, operator=OperatorRequest.ARM))
+    state, out = step(CFG, state, SafetyInputs(NOW - DT, command=CommandIn(NOW - DT, (0.05, 0.05, 0.05)), **GOOD))
+    assert out.arm_state is ArmState.ARMED
+    return state
+
+
+def model(state, commands):
+    """(arm state, u on the valves, refused count) the period must end with, from ARMED."""
+    bad = sum(1 for c in commands if check_command(CFG, c))
+    good = [c for c in commands if not check_command(CFG, c)]
+    if bad:
+        return ArmState.SAFE, ZERO_U, bad
+    last_t, last_u = state.command_t_s, state.command_u
+    if good:
+        newest = max(good, key=lambda c: c.t_s)
+        if newest.t_s >= state.armed_at_s - 1e-9:  # one sent before the arm (a backlog) is no command after it
+            last_t, last_u = newest.t_s, tuple(float(v) for v in newest.u)
+    if NOW - last_t > CFG.stale_after_s + 1e-12:
+        return ArmState.SAFE, ZERO_U, 0
+    return ArmState.ARMED, last_u, 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(period)
+def test_an_armed_period_ends_as_the_model_says(commands):
+    state = armed_state()
+    d = decide_period(CFG, state, NOW, commands, **GOOD)
+    arm, u, bad = model(state, commands)
+    assert (d.out.arm_state, d.out.u_applied, d.refused) == (arm, u, bad)
+    assert d.state.rejected == state.rejected + bad
+    assert [e.kind for e in d.out.events].count("invalid_input") == bad  # each refusal named
+    assert d.out.load_holding_open == (arm is ArmState.ARMED)
+
+
+@settings(max_examples=200, deadline=None)
+@given(period, st.randoms(use_true_random=False))
+def test_the_arrival_order_changes_nothing_but_the_order_of_the_events(commands, rnd):
+    state = armed_state()
+    shuffled = list(commands)
+    rnd.shuffle(shuffled)
+    a, b = decide_period(CFG, state, NOW, commands, **GOOD), decide_period(CFG, state, NOW, shuffled, **GOOD)
+    assert (a.out.arm_state, a.out.u_applied, a.refused, a.state.rejected) == \
+        (b.out.arm_state, b.out.u_applied, b.refused, b.state.rejected)
+    assert sorted(e.kind for e in a.out.events) == sorted(e.kind for e in b.out.events)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(valid, min_size=1, max_size=5))
+def test_a_duplicated_command_is_one_command(commands):
+    state = armed_state()
+    once = decide_period(CFG, state, NOW, commands, **GOOD)
+    twice = decide_period(CFG, state, NOW, [*commands, *commands], **GOOD)
+    assert (twice.out.arm_state, twice.out.u_applied, twice.state) == (once.out.arm_state, once.out.u_applied,
+                                                                        once.state)
+    assert commands[twice.applied % len(commands)] == commands[once.applied]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(period, min_size=1, max_size=6))
+def test_nothing_leaves_safe_without_an_operator_arm(periods):
+    state, _ = step(CFG, armed_state(), SafetyInputs(NOW, operator=OperatorRequest.ESTOP, **GOOD))
+    assert state.arm is ArmState.SAFE
+    for i, commands in enumerate(periods):
+        d = decide_period(CFG, state, NOW + (i + 1) * DT, commands, **GOOD)
+        assert d.out.arm_state is ArmState.SAFE and d.out.u_applied == ZERO_U and not d.out.load_holding_open
+        state = d.state
+
+
+def test_the_operator_and_the_shells_fault_go_with_the_first_step_only():
+    state = armed_state()
+    cmds = [CommandIn(NOW, (0.1, 0.2)), CommandIn(NOW, (0.2, 0.2, 0.2))]
+    d = decide_period(CFG, state, NOW, cmds, operator=OperatorRequest.DISARM, fault="", **GOOD)
+    assert d.out.arm_state is ArmState.DISARMED and [e.kind for e in d.out.events] == ["disarmed", "invalid_input"]
+    d = decide_period(CFG, state, NOW, [], fault="lockstep timeout: no controller/command", **GOOD)
+    assert d.out.arm_state is ArmState.SAFE and d.applied == -1 and d.refused == 0
+    assert [e.kind for e in d.out.events] == ["lockstep_timeout", "safe_entered"]
+
+
+def test_an_arm_in_a_period_with_a_refused_command_still_resets_the_integrators():
+    state, _ = step(CFG, INITIAL, SafetyInputs(0.0))
+    d = decide_period(CFG, state, NOW, [CommandIn(NOW, ()), CommandIn(NOW, ())], operator=OperatorRequest.ARM, **GOOD)
+    assert d.out.reset_integrators  # the first step's arm said so; the second refusal's step must not hide it
+    assert d.out.arm_state is ArmState.SAFE and d.refused == 2
