@@ -27,6 +27,7 @@ from hil.messages import codec
 from hil.messages.heave_hil_pb2 import LoopTiming
 from hil.recording.session_file import VIZ_DECIMATION
 from hil.safety import state_machine as safety
+from hil.safety.command_rule import decide_period
 from hil.safety.hardware import check_time_mode
 from hil.session.lockstep import PHASE_DONE, TICK_STREAM, tick_time_s
 
@@ -129,22 +130,17 @@ class MavlinkPlant:
             cmds, self.commands = self.commands, []
             op = self.operator.pop(0) if self.operator else None
             alive = self.controller_alive
-        invalid = [c for c in cmds if safety.check_command(self.config, c)]
-        valid = [c for c in cmds if not safety.check_command(self.config, c)]
-        newest = max(valid, key=lambda c: c.t_s) if valid else None
         before = self.safety.arm
         joints = (meas.joint_angles_rad[0], meas.joint_angles_rad[1], meas.telescope_m) if meas is not None else None
-        out = None
-        for i, command in enumerate([*invalid, *([newest] if newest else [])] or [None]):
-            with self.lock:
-                self.safety, out = safety.step(self.config, self.safety, safety.SafetyInputs(
-                    now_s=now_s, command=command, operator=op if i == 0 else None, controller_alive=alive,
-                    joints=joints, pressures_Pa=meas.piston_pressure_Pa if meas is not None else None,
-                    fault=fault if i == 0 else ""))
-            for ev in out.events:
-                self.svc.event(ev.kind, ev.detail, now_s)
-        if invalid:
-            self.svc.count("rejected_inputs", len(invalid))
+        with self.lock:
+            d = decide_period(self.config, self.safety, now_s, cmds, operator=op, controller_alive=alive,
+                              joints=joints, pressures_Pa=meas.piston_pressure_Pa if meas is not None else None,
+                              fault=fault)
+            self.safety = d.state
+        for ev in d.out.events:
+            self.svc.event(ev.kind, ev.detail, now_s)
+        if d.refused:
+            self.svc.count("rejected_inputs", d.refused)
         after = self.safety.arm
         if after is not before:
             if after is safety.ArmState.ARMED:

@@ -28,6 +28,7 @@ from hil.plant import model as plant_model
 from hil.plant.faults import sensor_fault_events
 from hil.recording.session_file import VIZ_DECIMATION
 from hil.safety import state_machine as safety
+from hil.safety.command_rule import decide_period
 from hil.session.heartbeat import preparing
 from hil.session.lockstep import (
     PHASE_ABORTED,
@@ -56,7 +57,7 @@ DESCRIPTION = "plant adapter, simulated backend: the simulated rig in this proce
 CONTROLLER = "controller"
 
 
-class PeriodDecision(NamedTuple):
+class DecidedPeriod(NamedTuple):
     """What the state machine decided for period k, kept until its plant/state goes out."""
 
     k: int
@@ -123,25 +124,23 @@ class Plant:
         self.advance(period, plat_next)
 
     def decide(self, k: int, t: float, meas, plat: PlatformState, command: safety.CommandIn | None,
-               fault: str = "") -> "PeriodDecision":
+               fault: str = "") -> "DecidedPeriod":
         """The state machine's step for period k: what goes on the valves over [t, t + dt]."""
         with self.lock:
             alive = self.controller_alive
-            if self.bad_commands:
-                command = self.bad_commands.pop(0)
-        inputs = safety.SafetyInputs(
-            now_s=t, command=command, operator=self.take_operator(), controller_alive=alive,
-            joints=(meas.joint_angles_rad[0], meas.joint_angles_rad[1], meas.telescope_m),
-            pressures_Pa=meas.piston_pressure_Pa, fault=fault,
-        )
-        self.safety, out = safety.step(self.config, self.safety, inputs)
-        if any(e.kind == "invalid_input" for e in out.events):
-            self.svc.count("rejected_inputs")
+            undecodable, self.bad_commands = self.bad_commands, []
+        arrived = [*undecodable, *([command] if command is not None else [])]
+        d = decide_period(self.config, self.safety, t, arrived, operator=self.take_operator(), controller_alive=alive,
+                          joints=(meas.joint_angles_rad[0], meas.joint_angles_rad[1], meas.telescope_m),
+                          pressures_Pa=meas.piston_pressure_Pa, fault=fault)
+        self.safety, out = d.state, d.out
+        if d.refused:
+            self.svc.count("rejected_inputs", d.refused)
         previous_u = self.u_applied
         self.u_applied, self.lhv_open = out.u_applied, out.load_holding_open
-        return PeriodDecision(k, t, plat, self.state, previous_u, out)
+        return DecidedPeriod(k, t, plat, self.state, previous_u, out)
 
-    def publish_period(self, p: "PeriodDecision") -> None:
+    def publish_period(self, p: "DecidedPeriod") -> None:
         """plant/state k (truth at t, before the step), the crane's scene, the state machine's events."""
         plat, out = p.platform, p.out
         truth = plant_model.truth(self.setup.plant_packed, p.state_before, plat.heave, codec.tilt_of(plat).angle_rad)
@@ -153,7 +152,7 @@ class Plant:
         for ev in out.events:
             self.svc.event(ev.kind, ev.detail, p.t)
 
-    def advance(self, p: "PeriodDecision", plat_next: PlatformState) -> None:
+    def advance(self, p: "DecidedPeriod", plat_next: PlatformState) -> None:
         """The plant over [t, t + dt] with the decided valve command (after the transport delay)."""
         self.state = advance_plant(self.setup, p.state_before, p.previous_u, p.out.u_applied,
                                    p.out.load_holding_open, p.platform.heave_accel, plat_next.heave_accel,
@@ -166,8 +165,8 @@ class Plant:
         op = self.take_operator()
         if op is None:
             return
-        self.safety, out = safety.step(self.config, self.safety, safety.SafetyInputs(t, operator=op,
-                                                                                     controller_alive=alive))
+        d = decide_period(self.config, self.safety, t, (), operator=op, controller_alive=alive)
+        self.safety, out = d.state, d.out
         self.lhv_open = out.load_holding_open
         for ev in out.events:
             self.svc.event(ev.kind, ev.detail, t)
@@ -443,28 +442,19 @@ class RealTimePlant:
         with plant.lock:
             alive = plant.controller_alive
             undecodable, plant.bad_commands = plant.bad_commands, []
-        invalid = [c for _m, c, _r in cmds if safety.check_command(cfg, c)]
-        valid = [(m, c, r) for m, c, r in cmds if not safety.check_command(cfg, c)]
-        newest = max(valid, key=lambda item: item[1].t_s) if valid else None
-        # One state-machine step per refused command (each is counted and named), then the newest good one.
-        to_check: list[safety.CommandIn | None] = [*undecodable, *invalid] + ([newest[1]] if newest else [])
-        operator = plant.take_operator()
         joints = pressures = None
         if k > 0:
             last = plant.last_meas
             joints = (last.joint_angles_rad[0], last.joint_angles_rad[1], last.telescope_m)
             pressures = last.piston_pressure_Pa
         u_before, lhv_before = plant.u_applied, plant.lhv_open
-        events = []
-        out = None
-        for i, command in enumerate(to_check or [None]):
-            plant.safety, out = safety.step(cfg, plant.safety, safety.SafetyInputs(
-                now_s=t, command=command, operator=operator if i == 0 else None, controller_alive=alive,
-                joints=joints, pressures_Pa=pressures))
-            events.extend(out.events)
-        rejected = len(undecodable) + len(invalid)
-        if rejected:
-            svc.count("rejected_inputs", rejected)
+        d = decide_period(cfg, plant.safety, t, [*undecodable, *(c for _m, c, _r in cmds)],
+                          operator=plant.take_operator(), controller_alive=alive, joints=joints, pressures_Pa=pressures)
+        plant.safety, out = d.state, d.out
+        events = list(out.events)
+        newest = cmds[d.applied - len(undecodable)] if d.applied >= len(undecodable) else None
+        if d.refused:
+            svc.count("rejected_inputs", d.refused)
         plant.u_applied, plant.lhv_open = out.u_applied, out.load_holding_open
         if k > 0:
             # The valves over [t_(k-1), t_k]: u_before until the newest command arrived, then the new value.
