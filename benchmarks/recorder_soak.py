@@ -31,11 +31,12 @@ import zenoh
 from benchmarks.proc import cpu_s, rss_kib
 from hil.messages.fastpb import varint
 from hil.messages.heave_hil_pb2 import HeaderOnly, PlantState
+from hil.transport import keys
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 from hil.transport.router import RouterProcess
 
 SESSION = "soak"
-TOPIC = f"hil/{SESSION}/plant/state"
+TOPIC = keys.topic(SESSION, "plant/state")
 READY_TIMEOUT_S = 30.0
 
 
@@ -74,7 +75,7 @@ def publish(endpoint: str, n: int, boot: str, express: bool) -> int:
 
 
 def recorder_count(session: zenoh.Session) -> int:
-    for reply in session.get(f"hil/{SESSION}/recorder/progress", timeout=2.0):
+    for reply in session.get(keys.topic(SESSION, "recorder/progress"), timeout=2.0):
         if reply.ok is not None:
             topics = json.loads(reply.ok.payload.to_bytes())["topics"]
             return topics.get(TOPIC, [0, -1])[0]

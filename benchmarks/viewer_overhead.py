@@ -25,6 +25,7 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import hil.session.run as rs  # noqa: E402
 from hil.recording.reader import open_recording  # noqa: E402
+from hil.transport import keys
 
 SCENARIO = "paper-c"
 
@@ -32,8 +33,8 @@ SCENARIO = "paper-c"
 def loop_latency_s(path: Path, session: str = "local") -> tuple[np.ndarray, int]:
     """Command publish time - measurement publish time per measurement seq (s), and periods without a command."""
     rec = open_recording(path)
-    meas = rec.stream(f"hil/{session}/plant/measurement")
-    cmd = rec.stream(f"hil/{session}/controller/command")
+    meas = rec.stream(keys.topic(session, "plant/measurement"))
+    cmd = rec.stream(keys.topic(session, "controller/command"))
     sent = dict(zip(np.asarray(meas["header.seq"]).tolist(), np.asarray(meas["header.publish_time_ns"]).tolist()))
     lat = [(p - sent[s]) * 1e-9 for s, p in zip(np.asarray(cmd["measurement_seq"]).tolist(),
                                                  np.asarray(cmd["header.publish_time_ns"]).tolist()) if s in sent]

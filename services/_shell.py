@@ -153,8 +153,8 @@ class Service:
     # -- life cycle ----------------------------------------------------------------------
     def open(self) -> None:
         self.node.open()
-        self._events_pub = self.node.publisher(keys.events_key(self.session), control=False)
-        self._health_pub = self.node.publisher(self.node.key("health"), control=False)
+        self._events_pub = self.node.publisher(keys.events_key(self.session))
+        self._health_pub = self.node.publisher(self.node.key("health"))
         for signum in (signal.SIGTERM, signal.SIGINT):
             signal.signal(signum, lambda *_: self.shutdown())
 

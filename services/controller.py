@@ -40,7 +40,6 @@ from hil.session.lockstep import (
     wait_for_start,
 )
 from hil.sim.loop import controller_inputs
-from hil.transport import keys
 from services._shell import SeqTracker, Service, main_of
 
 NAME = "controller"
@@ -55,9 +54,9 @@ class Controller:
         self.state = cc.set_move(cc.initial_state(s.move.start_m), s.move)
         self.swing = s.scenario.controller.swing_damping
         self.cmd_pub = svc.publisher_with_faults(
-            svc.node.publisher(svc.node.key("command"), control=True, viz_every=keys.VIZ_TAP_EVERY), "controller/command")
+            svc.node.publisher(svc.node.key("command")), "controller/command")
         self.scenario_setpoints = events.setpoint_ticks(svc.loaded, svc.period_s)  # tick -> a scenario's setpoint
-        self.status_pub = svc.node.publisher(svc.node.key("status"), control=False, viz_every=keys.VIZ_TAP_EVERY)
+        self.status_pub = svc.node.publisher(svc.node.key("status"))
         self.last_arm = ""
         self.seq = 0
         self.lock = threading.Lock()

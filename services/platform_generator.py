@@ -14,7 +14,6 @@ import time
 import platform_motion as pm
 from hil.messages import codec
 from hil.messages.heave_hil_pb2 import HeaderOnly, SessionStart, Tick
-from hil.recording.session_file import VIZ_DECIMATION
 from hil.session.lockstep import (
     PHASE_START,
     PLATFORM_LEAD,
@@ -42,8 +41,8 @@ class Platform:
         s = svc.setup
         self.geometry = s.platform_geometry
         self.injections = Injections(svc, s.schedule)  # the motion, extended by `hil inject` (services._inject)
-        self.pub = svc.node.publisher(svc.node.key("state"), control=True, viz_every=keys.VIZ_TAP_EVERY)
-        self.viz_pub = svc.node.publisher(svc.node.key("platform", "viz"), control=False)
+        self.pub = svc.node.publisher(svc.node.key("state"))
+        self.viz_pub = svc.node.publisher(svc.node.key("platform", "viz"))
         self.epoch_ns = time.time_ns()
 
     def publish(self, k: int, t_s: float, eval_s: float | None = None) -> None:
@@ -53,7 +52,7 @@ class Platform:
         self.pub.put(codec.platform_state(self.svc.header(t_s, k), st, name, fading))
         if self.hardware is not None:
             self.hardware.send(st)
-        if k % VIZ_DECIMATION == 0:
+        if k % keys.VIZ_DECIMATION == 0:
             self.viz_pub.put(codec.platform_transform(self.epoch_ns + int(round(t_s * 1e9)), st.pose))
 
 

@@ -35,22 +35,13 @@ from hil.messages.heave_hil_pb2 import (
     ClockDiagnostic,
     Header,
     HeaderOnly,
-    Health,
-    LoopTiming,
-    PlatformState,
     RecorderStatus,
     RecordingLoss,
     SessionStart,
-    Tick,
 )
 from hil.recording.clock_table import ClockTable, RoundResult
 from hil.recording.seq_ledger import Arrival, Gap, SeqLedger
-from hil.recording.session_file import (
-    METADATA_NAME,
-    STREAM_TYPES,
-    session_metadata,
-    topic,
-)
+from hil.recording.session_file import METADATA_NAME, session_metadata
 from hil.recording.writer import McapRecorder
 from hil.sim.session import resolved_config
 from hil.transport import keys
@@ -101,17 +92,10 @@ class Recorder:
         out.parent.mkdir(parents=True, exist_ok=True)
         # 50 ms flushes: a kill -9 loses at most ~50 ms (the contract is 100 ms)
         self.mcap = McapRecorder(out, validate_payloads=False, background_flush=True, flush_interval_s=0.05)
-        self.types = {topic(s, name): cls for name, cls in STREAM_TYPES.items()}
-        self.types[topic(s, "lockstep/tick")] = Tick
-        self.types[topic(s, "plant/timing")] = LoopTiming
-        self.types[topic(s, "platform/actual")] = PlatformState  # the platform controller's reported pose (MAVLink)
-        self.types[topic(s, "runner/start")] = SessionStart
+        self.types = keys.recorded_types(s)  # every stream the registry says is recorded
         self.sync_topic = keys.key(s, NAME, "clock_sync")
         self.loss_topic = keys.key(s, NAME, "loss")
-        self.types[self.sync_topic] = ClockDiagnostic
-        self.types[self.loss_topic] = RecordingLoss
         self.status_topic = keys.key(s, NAME, "status")
-        self.types[self.status_topic] = RecorderStatus
         self.out = out
         self.received = 0  # samples taken from Zenoh (cumulative)
         self.after_close = 0  # samples that came once the file was closed
@@ -122,11 +106,11 @@ class Recorder:
         self.meta["time_mode"] = svc.time_mode
         self.meta["recorder"] = "services.recorder"
         self.mcap.add_metadata(METADATA_NAME, self.meta)
-        self.headerless = {topic(s, name) for name in NO_HEADER}
+        self.headerless = {keys.topic(s, name) for name in NO_HEADER}
         self.events_topic = keys.events_key(s)
         self.lock = threading.Lock()
         self.progress: dict[str, list[int]] = {}
-        self.start_topic = topic(s, "runner/start")
+        self.start_topic = keys.topic(s, "runner/start")
         self.t0_ns: int | None = None  # real-time session start, once the runner sends it
         self.clocks = ClockTable(int(svc.args.clock_alarm_ms * 1e6))
         self.clocks.reference(NAME, svc.node.host, svc.boot)
@@ -145,11 +129,12 @@ class Recorder:
     def channel_for(self, key: str) -> bool:
         if key in self.types:
             return True
-        if key.endswith("/health"):
-            self.types[key] = Health
-            self.channel_ids[key] = self.mcap.add_channel(key, Health)
-            return True
-        return False
+        cls = keys.recorded_type_of_key(self.svc.session, key)  # a per-service stream (health) of a new sender
+        if cls is None:
+            return False
+        self.types[key] = cls
+        self.channel_ids[key] = self.mcap.add_channel(key, cls)
+        return True
 
     # -- samples (Zenoh's threads) ------------------------------------------------------------
     def on_sample(self, r) -> None:
@@ -353,17 +338,21 @@ def skipped_samples(session: str, spec: str | None) -> set[tuple[str, int]]:
             seq_range = range(int(first), int(last or first) + 1)
         except ValueError:
             seq_range = range(0)
-        if stream not in STREAM_TYPES or not seq_range:
+        try:
+            recorded = keys.by_name(stream).recorded
+        except keys.KeyExprError:
+            recorded = False
+        if not recorded or not seq_range:
             raise SystemExit(f"{SKIP_ENV}: {item!r}: expected stream=first-last (a recorded stream, header.seq "
                              f"first <= last)")
-        out.update((topic(session, stream), seq) for seq in seq_range)
+        out.update((keys.topic(session, stream), seq) for seq in seq_range)
     return out
 
 
 def clock_loop(svc: Service, rec: Recorder, live: set[str], wake: threading.Event) -> None:
     """Measure every live service each CLOCK_PERIOD_S (at once when one joins); expire holds and holes."""
-    sync_pub = svc.node.publisher(rec.sync_topic, control=False)
-    loss_pub = svc.node.publisher(rec.loss_topic, control=False)
+    sync_pub = svc.node.publisher(rec.sync_topic)
+    loss_pub = svc.node.publisher(rec.loss_topic)
     while not svc.stop.is_set():
         wake.clear()  # before the round: a service that joins during it wakes the next one at once
         for service in sorted(live):
@@ -396,7 +385,7 @@ def clock_loop(svc: Service, rec: Recorder, live: set[str], wake: threading.Even
 
 def status_loop(svc: Service, rec: Recorder) -> None:
     """recorder/status every STATUS_PERIOD_S (the key table's 2 Hz), until the service stops."""
-    pub = svc.node.publisher(rec.status_topic, control=False)
+    pub = svc.node.publisher(rec.status_topic)
     while not svc.stop.wait(STATUS_PERIOD_S):
         pub.put(rec.status())
 

@@ -36,7 +36,7 @@ def setup():
 def fake_service(setup, sent: list):
     loaded, s = setup
     node = SimpleNamespace(key=lambda stream, service=None: stream,
-                           publisher=lambda key, control, viz_every=0: RecordingPublisher(key, sent))
+                           publisher=lambda key, control=None, viz_every=None: RecordingPublisher(key, sent))
     svc = SimpleNamespace(setup=s, loaded=loaded, period_s=s.control_dt_s, node=node, now_s=0.0,
                           publisher_with_faults=lambda publisher, stream: publisher,
                           header=lambda t, seq: codec.header(t, seq, "test", 0), die_if_due=lambda t: None,

@@ -23,7 +23,8 @@ def test_the_switch_turns_recovery_off(monkeypatch):
 
 @pytest.mark.parametrize("key, samples", [
     ("hil/s1/platform/state", 2000), ("hil/s1/controller/command", 2000), ("hil/s1/plant/health", 20),
-    ("hil/s1/events", recovery.ON_DEMAND_CACHE_SAMPLES), ("hil/s1/viz/crane", recovery.ON_DEMAND_CACHE_SAMPLES),
+    ("hil/s1/events", recovery.ON_DEMAND_CACHE_SAMPLES), ("hil/s1/viz/crane", 200),  # 20 Hz, 10 s
+    ("hil/s1/not/a-stream", recovery.ON_DEMAND_CACHE_SAMPLES),
 ])
 def test_cache_covers_the_window_at_the_key_tables_rate(key, samples):
     assert recovery.cache_samples(recovery.rate_of(key)) == samples

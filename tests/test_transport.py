@@ -13,6 +13,7 @@ import sys
 import textwrap
 import threading
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -162,6 +163,22 @@ def test_stream_table_is_complete_and_renders():
     table = keys.streams_markdown()
     assert table.count("\n") == len(keys.STREAMS) + 2
     assert all(f"`{p}`" in table for p in patterns)
+
+
+def test_the_streams_page_is_the_registry_rendered():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "streams.md").read_text()
+    assert keys.streams_markdown() in page, "docs/streams.md: regenerate its table with keys.streams_markdown()"
+
+
+def test_every_recorded_stream_resolves_to_its_message_class_and_taps_are_decimated_alike():
+    types = keys.recorded_types("s")
+    assert types["hil/s/plant/state"].DESCRIPTOR.full_name == "heave_hil.PlantState"
+    assert types["hil/s/viz/crane"].DESCRIPTOR.full_name == "foxglove.SceneUpdate"
+    assert "hil/s/plant/arm" not in types and not any("@" in k for k in types)  # queryables, taps: not recorded
+    assert keys.recorded_type_of_key("s", "hil/s/controller/health").DESCRIPTOR.full_name == "heave_hil.Health"
+    assert keys.recorded_type_of_key("s", "hil/other/plant/state") is None
+    assert keys.topic("s", "events") == keys.events_key("s") and keys.topic("s", "runner/start") == "hil/s/runner/start"
+    assert {keys.by_name(n).viz_every for n in keys.VIZ_TAPPED} == {keys.VIZ_DECIMATION}
 
 
 # -- qos ----------------------------------------------------------------------------------

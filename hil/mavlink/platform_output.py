@@ -72,7 +72,7 @@ class PlatformOutput:
         self.link = PlatformLink(flags.url, flags.signing_key)
         self.geometry = svc.setup.platform_geometry
         node = svc.node
-        self.pub = node.publisher(node.key("actual"), control=False)
+        self.pub = node.publisher(node.key("actual"))
         self.t0_ns: int | None = svc.args.t0_ns
         self.seq = 0
         self.next_clock_event_s = 0.0

@@ -10,7 +10,7 @@ timeline. The sink is an .rrd path, or a viewer's URL (``rerun+http://127.0.0.1:
 It must never slow the control loop, so it only ever drops:
 
 * it takes the services' viz taps, not the control streams: each tapped publisher copies every
-  ``keys.VIZ_TAP_EVERY``-th sample to ``@viz/<service>/<stream>``, and only while a viewer
+  ``keys.VIZ_DECIMATION``-th sample to ``@viz/<service>/<stream>``, and only while a viewer
   listens (a Zenoh matching listener), so the router forwards a tenth of the traffic to it
   and nothing at all when no viewer runs;
 * samples land in a bounded Zenoh ring channel (``zenoh.handlers.RingChannel``) filled by
@@ -64,13 +64,8 @@ def _rr():
 
 def stream_types() -> dict[str, type]:
     """Stream name (after hil/<session>/) -> message class, for what the viewer shows."""
-    from hil.messages.heave_hil_pb2 import Health
-    from hil.recording.session_file import STREAM_TYPES
-
-    types = {name: cls for name, cls in STREAM_TYPES.items() if not name.startswith("viz/")}
-    for service in ("platform", "controller", "plant", "recorder"):
-        types[f"{service}/health"] = Health
-    return types
+    names = (*keys.VIZ_TAPPED, "events", *(f"{service}/health" for service in keys.SERVICES))
+    return {name: keys.message_class(keys.by_name(name)) for name in names}
 
 
 def numeric_fields(cls) -> list[tuple[str, bool]]:
@@ -105,8 +100,8 @@ class LiveLogger:
         self.rr = _rr()
         self.rrd = rrd
         self.rec = rec
-        self.prefix = f"hil/{session}/"
-        self.tap_chunk, self.tap_every = f"{keys.VIZ_TAP_CHUNK}/", keys.VIZ_TAP_EVERY
+        self.prefix = f"{keys.session_prefix(session)}/"
+        self.tap_chunk, self.tap_every = f"{keys.VIZ_TAP_CHUNK}/", keys.VIZ_DECIMATION
         self.geometry_m = geometry_m  # L1, L2, Lc
         self.min_dt_s = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.strict = strict

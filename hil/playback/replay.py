@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hil.recording.reader import Recording, open_recording
+from hil.transport import keys
 
 VALVES = ("u1", "u2", "u3")  # controller/command u: valve spools of cylinders 1, 2, 3
 PROGRESS_PERIOD_S = 0.5
@@ -63,10 +64,10 @@ def recorded_session(rec: Recording) -> str:
 
 def remap_topic(topic: str, recorded: str, session: str | None) -> str:
     """``hil/<recorded>/rest`` -> ``hil/<session>/rest``; other topics unchanged."""
-    prefix = f"hil/{recorded}/"
+    prefix = f"{keys.session_prefix(recorded)}/"
     if session is None or session == recorded or not topic.startswith(prefix):
         return topic
-    return f"hil/{session}/{topic[len(prefix):]}"
+    return f"{keys.session_prefix(session)}/{topic[len(prefix):]}"
 
 
 def _open(path: Path | str) -> Recording:
@@ -92,7 +93,7 @@ class PublishResult:
 def _viz_every(key: str, session: str) -> int:
     from hil.transport import keys
 
-    return keys.VIZ_TAP_EVERY if key.removeprefix(f"{keys.session_prefix(session)}/") in keys.VIZ_TAPPED else 0
+    return keys.VIZ_DECIMATION if key.removeprefix(f"{keys.session_prefix(session)}/") in keys.VIZ_TAPPED else 0
 
 
 def republish(path: Path | str, endpoints, *, speed: float = 1.0, session: str | None = None,
@@ -232,7 +233,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
         raise ReplayError(f"{path}: plant.mru_grade_heave is set; the MRU heave is not recorded, so the controller's "
                           "inputs cannot be rebuilt")
     session = recorded_session(rec)
-    topics = {name: f"hil/{session}/{name}" for name in
+    topics = {name: keys.topic(session, name) for name in
               ("plant/measurement", "platform/state", "controller/command")}
     for name, tp in topics.items():
         if tp not in rec.topics:
@@ -293,7 +294,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
 
 def _setpoints(rec: Recording, session: str) -> list[tuple[float, tuple[float, float], float]]:
     """(event t, target, duration) of each setpoint the controller accepted, in time order."""
-    tp = f"hil/{session}/events"
+    tp = keys.topic(session, "events")
     if tp not in rec.topics:
         return []
     out = []

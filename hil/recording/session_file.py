@@ -13,39 +13,16 @@ import time
 import uuid
 from pathlib import Path
 
-from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
-from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-
-from hil.messages import (
-    SCHEMA_VERSION,
-    ControllerStatus,
-    Event,
-    PlantMeasurement,
-    PlantState,
-    PlatformState,
-    ValveCommand,
-    codec,
-)
+from hil.messages import SCHEMA_VERSION, codec
 from hil.recording.offload import RecorderProcess
 from hil.recording.writer import McapRecorder
+from hil.transport import keys
 
 METADATA_NAME = "hil.session"
-VIZ_DECIMATION = 10  # 3-D streams at 1/10 of the control rate (20 Hz) is smooth enough to watch
-
-STREAM_TYPES = {
-    "platform/state": PlatformState,
-    "plant/measurement": PlantMeasurement,
-    "plant/state": PlantState,
-    "controller/command": ValveCommand,
-    "controller/status": ControllerStatus,
-    "events": Event,
-    "viz/platform": FrameTransform,
-    "viz/crane": SceneUpdate,
-}
-
-
-def topic(session: str, stream: str) -> str:
-    return f"hil/{session}/{stream}"
+# The streams an in-process session writes: one control period's, the 3-D scene and the events
+# (their types, rates and decimation from the stream registry, hil.transport.keys.STREAMS).
+PERIOD_STREAMS = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status",
+                  "events", "viz/platform", "viz/crane")
 
 
 def git_revision() -> str:
@@ -87,9 +64,9 @@ class McapSink:
         self.epoch_ns = time.time_ns() if epoch_ns is None else epoch_ns
         # In-process sessions hand the MCAP work to a child process (another core).
         self.recorder = RecorderProcess(self.path) if offload else McapRecorder(self.path, validate_payloads=False)
-        self.topics = {name: topic(session, name) for name in STREAM_TYPES}
-        for name, cls in STREAM_TYPES.items():
-            self.recorder.add_channel(self.topics[name], cls)
+        self.topics = {name: keys.topic(session, name) for name in PERIOD_STREAMS}
+        for name, tp in self.topics.items():
+            self.recorder.add_channel(tp, keys.message_class(keys.by_name(name)))
         self.recorder.add_metadata(METADATA_NAME, session_metadata(config, mode))
         self._next_event_seq = 0  # events/ seq: after the ones written with an explicit seq
 
@@ -109,7 +86,7 @@ class McapSink:
                                               p.arm_state, p.load_holding_open), t_ns, t_ns, p.k)
         w(tp["controller/command"], codec.valve_command(hdr, p.command), t_ns, t_ns, p.k)
         w(tp["controller/status"], codec.controller_status(hdr, p.command, self.swing_damping), t_ns, t_ns, p.k)
-        if p.k % VIZ_DECIMATION == 0:
+        if p.k % keys.VIZ_DECIMATION == 0:
             w(tp["viz/platform"], codec.platform_transform(t_ns, plat.pose), t_ns, t_ns)
             w(tp["viz/crane"], codec.crane_scene(t_ns, p.truth.q, *self.geometry), t_ns, t_ns)
         for ev in p.events:  # the adapter's events of the period, as the service sends them

@@ -15,6 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
+from hil.transport import keys
+
 DEFAULT_SESSION = "local"
 SHIPPED = Path(__file__).resolve().parents[2] / "deploy" / "foxglove" / "heave-hil-layout.json"
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd")
@@ -42,9 +44,9 @@ def _split(direction: str, first, second, percent: float) -> dict:
 
 def build_layout(session: str = DEFAULT_SESSION) -> dict:
     """The layout as a dict (JSON-ready) for recordings of ``session``."""
-    base = f"hil/{session}"
-    crane, platform = f"{base}/viz/crane", f"{base}/viz/platform"
-    state, status, command = f"{base}/plant/state", f"{base}/controller/status", f"{base}/controller/command"
+    crane, platform = keys.topic(session, "viz/crane"), keys.topic(session, "viz/platform")
+    state, status = keys.topic(session, "plant/state"), keys.topic(session, "controller/status")
+    command = keys.topic(session, "controller/command")
     config = {
         "3D!rig": {
             "foxglovePanelTitle": "rig (platform transform + crane SceneUpdate)",
@@ -88,8 +90,8 @@ def build_layout(session: str = DEFAULT_SESSION) -> dict:
         ]),
         # Foxglove's Log panel reads foxglove.Log; the events stream is heave_hil.Event, so the
         # table shows it field by field, and the Log panel shows viz/log when a recorder writes it.
-        "Table!events": {"foxglovePanelTitle": "events", "topicPath": f"{base}/events"},
-        "RosOut!log": {"foxglovePanelTitle": "log (foxglove.Log)", "topicToRender": f"{base}/viz/log",
+        "Table!events": {"foxglovePanelTitle": "events", "topicPath": keys.topic(session, "events")},
+        "RosOut!log": {"foxglovePanelTitle": "log (foxglove.Log)", "topicToRender": f"{keys.session_prefix(session)}/viz/log",  # not in the registry: nothing writes it yet
                        "searchTerms": [], "minLogLevel": 1},
     }
     layout = _split(

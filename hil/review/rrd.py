@@ -25,6 +25,7 @@ import numpy as np
 
 from hil.progress import Progress
 from hil.review.session import ReviewSession
+from hil.transport import keys
 
 TIMELINE = "session_time"
 VIZ_RATE_HZ = 50.0  # 3-D drawing rate: smooth to watch, 1/4 of the control rate
@@ -54,7 +55,7 @@ def _rr():
 def scalar_fields(session: ReviewSession) -> dict[str, dict[str, np.ndarray]]:
     """{entity path: {"t": (n,), "values": (n,) or (n, k)}} for every numeric field of our streams."""
     out: dict[str, dict[str, np.ndarray]] = {}
-    prefix = f"hil/{session.session_name}/"
+    prefix = f"{keys.session_prefix(session.session_name)}/"
     for info in session.recording.channels.values():
         if not info.schema_name.startswith("heave_hil.") or info.message_count == 0:
             continue
@@ -173,7 +174,7 @@ def _write_world(rr, rec, session: ReviewSession) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/platform/deck", rr.Boxes3D(centers=[[0.5, 0.0, -0.03]], half_sizes=[[0.9, 0.6, 0.03]],
                                              colors=[[120, 130, 140]], fill_mode="solid"), static=True)
-    prefix = f"hil/{session.session_name}/"
+    prefix = f"{keys.session_prefix(session.session_name)}/"
     platform_topic = prefix + "platform/state"
     if platform_topic in session.recording.topics:
         ps = session.streams.raw(platform_topic)

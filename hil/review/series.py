@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from hil.recording.reader import open_recording
-from hil.recording.session_file import METADATA_NAME, RecordingError, topic
+from hil.recording.session_file import METADATA_NAME, RecordingError
 from hil.scenario.schema import Scenario
+from hil.transport import keys
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
     config = json.loads(meta["config"])
     scenario = load_typed(Scenario, config["scenario"], source=f"{path} metadata")
     session = scenario.recording.session
-    needed = {name: topic(session, name) for name in ("plant/state", "controller/status")}
+    needed = {name: keys.topic(session, name) for name in ("plant/state", "controller/status")}
     for name, tp in needed.items():
         if tp not in rec.topics:
             raise RecordingError(f"{path}: the stream {tp} is missing (streams: {', '.join(rec.topics)})")

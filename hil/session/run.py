@@ -229,7 +229,7 @@ def open_runner_node(session: str, endpoints: ZenohEndpoints, mode: str, inbox, 
     node.subscribe(keys.events_key(session), on_event)
     node.subscribe(node.key("tick", "lockstep"), on_tick)
     node.subscribe(node.key("health", "plant"), on_health)
-    return node, node.publisher(node.key("tick", "lockstep"), control=True)
+    return node, node.publisher(node.key("tick", "lockstep"))
 
 
 def wait_until_ready(inbox, expected: set[str], ready: set[str], events: list, failures: list[str], check,
@@ -322,7 +322,7 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
     start_wall = time.perf_counter()
     if mode == "real-time":  # one session time for every service: wall time since t0
         t0_ns = time.time_ns() + int(START_LEAD_S * 1e9)
-        start_pub = node.publisher(node.key("start", "runner"), control=False)
+        start_pub = node.publisher(node.key("start", "runner"))
         start_pub.put(SessionStart(header={"t": 0.0, "seq": 0, "boot": "runner", "publish_time_ns": time.time_ns()},
                                    t0_ns=t0_ns, periods_total=n, mode=mode).SerializeToString())
         say(f"session start t0_ns={t0_ns}")
@@ -402,12 +402,12 @@ def wait_for_recorder(node: Node, session: str, ticks_done: int, failures: list[
                        events_before_run: int, mode: str = "lockstep", backend: str = "sim") -> None:
     """Until the recorder holds plant/state and controller/* up to the last tick (and every event seen)."""
     last = ticks_done - 1
-    wanted = {f"hil/{session}/plant/state": last, f"hil/{session}/controller/command": last,
-              f"hil/{session}/controller/status": last}
+    wanted = {keys.topic(session, "plant/state"): last, keys.topic(session, "controller/command"): last,
+              keys.topic(session, "controller/status"): last}
     if mode == "real-time":  # commands may be missed there; plant/state k-1 goes out in period k
-        wanted = {f"hil/{session}/plant/state": ticks_done - 2}
+        wanted = {keys.topic(session, "plant/state"): ticks_done - 2}
     if backend == "mavlink":  # every rig sample is a measurement; plant/state only if the rig sends its truth
-        wanted = {f"hil/{session}/plant/measurement": ticks_done - 1}
+        wanted = {keys.topic(session, "plant/measurement"): ticks_done - 1}
     deadline = time.monotonic() + RECORDER_TIMEOUT_S
     while time.monotonic() < deadline:
         while True:
@@ -423,7 +423,7 @@ def wait_for_recorder(node: Node, session: str, ticks_done: int, failures: list[
                 progress = json.loads(r.ok.payload.to_bytes())
         if progress is not None:
             topics = progress["topics"]
-            counts = topics.get(f"hil/{session}/events", [0, -1])[0]
+            counts = topics.get(keys.topic(session, "events"), [0, -1])[0]
             if all(topics.get(tp, [0, -1])[1] >= seq for tp, seq in wanted.items()) and counts >= len(events) - events_before_run:
                 return
     failures.append(f"recorder did not see the last tick ({last}) within {RECORDER_TIMEOUT_S} s")

@@ -16,10 +16,10 @@ ROOT = "hil"
 LIVELINESS_CHUNK = "@live"
 # Decimated copies for live viewers (verbatim too: the recorder never takes them twice).
 VIZ_TAP_CHUNK = "@viz"
-# A tap carries every 10th sample: 20 Hz of a 200 Hz stream, what a person can follow; every 4th cost the
-# non-FIFO real-time loop's p99 ~0.3 ms more on 2 cores (benchmarks.viewer_overhead; README, "Benchmarks").
-VIZ_TAP_EVERY = 10
-VIZ_TAPPED = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status")
+# What a person watches: every 10th sample, 20 Hz of a 200 Hz stream. The same decimation makes the 3-D
+# scene (viz/*) the services publish and the live taps of the 200 Hz streams; every 4th cost the non-FIFO
+# real-time loop's p99 ~0.3 ms more on 2 cores (benchmarks.viewer_overhead; README, "Benchmarks").
+VIZ_DECIMATION = 10
 # One key-expression chunk: no '/', no wildcards, no '$', '?', '#', and not verbatim ('@').
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
@@ -87,16 +87,24 @@ Kind = Literal["publish", "queryable", "liveliness"]
 
 @dataclass(frozen=True)
 class StreamSpec:
-    """One row of the stream table."""
+    """One row of the stream table: everything the services, the recorder, replay, review and the live
+    viewer need to know of a stream."""
 
     service: str  # a service name, EACH_SERVICE, or "" for session-wide keys
     stream: str
     message_type: str  # protobuf full name, or a plain description for non-protobuf payloads
     rate_hz: float | None  # nominal publish rate; None = on demand / event driven
-    control: bool  # on the control path: real-time mode publishes it DROP + express + REAL_TIME
+    control: bool  # QoS (hil.transport.qos): real time sends it DROP + express + REAL_TIME, others DROP; lockstep BLOCK
     kind: Kind = "publish"
     reply_type: str | None = None  # queryables only
     description: str = ""
+    viz_every: int = 0  # live viewers get a tap of every n-th sample (@viz/...); 0: no tap
+    recorded: bool = True  # a publication the recorder keeps (queryables and tokens are never recorded)
+
+    @property
+    def name(self) -> str:
+        """``<service>/<stream>`` (``events`` for the session-wide log): the key after ``hil/<session>/``."""
+        return f"{self.service}/{self.stream}" if self.service else self.stream
 
     def key(self, session: str, service: str | None = None) -> str:
         """The concrete key of this row; `service` fills an EACH_SERVICE row."""
@@ -123,7 +131,7 @@ SERVICES: tuple[str, ...] = ("platform", "controller", "plant", "recorder")
 
 STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("platform", "state", "heave_hil.PlatformState", 200.0, True,
-               description="pose, velocity, acceleration, leg lengths; heave, heave_rate, heave_accel"),
+               description="pose, velocity, acceleration, leg lengths; heave, heave_rate, heave_accel", viz_every=VIZ_DECIMATION),
     StreamSpec("platform", "actual", "heave_hil.PlatformState", 200.0, False,
                description="with --platform-rig only: the pose the Stewart platform's controller reports over MAVLink "
                            "(no acceleration: NaN)"),
@@ -132,15 +140,15 @@ STREAMS: tuple[StreamSpec, ...] = (
                description="`hil inject`: a heave profile (or a stop) from session time T, checked against the "
                            "envelope from T on, cross-faded in at T's tick; the reply says accepted (start_t) or why not"),
     StreamSpec("controller", "command", "heave_hil.ValveCommand", 200.0, True,
-               description="valve spools u[3] in [-1, 1] and the measurement_seq they answer"),
+               description="valve spools u[3] in [-1, 1] and the measurement_seq they answer", viz_every=VIZ_DECIMATION),
     StreamSpec("controller", "status", "heave_hil.ControllerStatus", 200.0, False,
-               description="x_ref, xd_ref, qd_ref, lqr_accel, lqr_velocity, q4_estimate"),
+               description="x_ref, xd_ref, qd_ref, lqr_accel, lqr_velocity, q4_estimate", viz_every=VIZ_DECIMATION),
     StreamSpec("controller", "setpoint", "heave_hil.Setpoint", None, False, kind="queryable",
                reply_type="heave_hil.SetpointReply",
                description="operator tool-point target (global frame), checked against the workspace; "
                            "starts a minimum-jerk move from the current reference"),
     StreamSpec("plant", "measurement", "heave_hil.PlantMeasurement", 200.0, True,
-               description="raw sensor readings (plant steps at 2 kHz internally)"),
+               description="raw sensor readings (plant steps at 2 kHz internally)", viz_every=VIZ_DECIMATION),
     StreamSpec("plant", "timing", "heave_hil.LoopTiming", 200.0, False,
                description="real-time only: per period, the answer to the last measurement (latency, deadline miss)"),
     StreamSpec("plant", "arm", "heave_hil.ArmRequest", None, False, kind="queryable",
@@ -149,7 +157,7 @@ STREAMS: tuple[StreamSpec, ...] = (
                description="real-time only: session time 0 (Unix ns) for every service, once all are ready"),
     StreamSpec("plant", "state", "heave_hil.PlantState", 200.0, False,
                description="ground truth (the simulated plant, or RIG_TRUTH from the rig emulator; never from a real "
-                           "rig): q, qd, tool_local, tool_global, u_applied"),
+                           "rig): q, qd, tool_local, tool_global, u_applied", viz_every=VIZ_DECIMATION),
     StreamSpec("recorder", "status", "heave_hil.RecorderStatus", 2.0, False,
                description="the file, messages received and written, bytes (payload, on disk), dropped, lost, held; receive rate"),
     StreamSpec(EACH_SERVICE, "health", "heave_hil.Health", 2.0, False,
@@ -163,17 +171,89 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("recorder", "clock_sync", "heave_hil.ClockDiagnostic", 5.0, False,
                description="one per live service each second (5 Hz for four services and the runner): the clock offset the recorder applies (min-RTT sample "
                            "of a window), its RTT and uncertainty (RTT/2), the alarm state"),
+    StreamSpec("recorder", "progress", "empty query", None, False, kind="queryable", reply_type="JSON",
+               description="{topic: [messages, last seq]} of what the recorder holds, so a runner knows when the "
+                           "last tick is in"),
     StreamSpec("recorder", "loss", "heave_hil.RecordingLoss", None, False,
                description="samples the recorder could not recover after a link cut: stream, sender run, seq "
                            "interval, count and the session times around it"),
     StreamSpec("lockstep", "tick", "heave_hil.Tick", None, True,
                description="lockstep mode only: the session clock steps every participant"),
-    StreamSpec("@viz/<service>", "<stream>", "as the tapped stream", 20.0, False,
-               description=f"every {VIZ_TAP_EVERY}th sample of platform/state, plant/measurement, plant/state, controller/command "
-                           "and controller/status, published only while a live viewer subscribes"),
+    StreamSpec("viz", "platform", "foxglove.FrameTransform", 20.0, False,
+               description="the platform's pose for viewers (Foxglove's well-known schema, no header of ours), "
+                           f"every {VIZ_DECIMATION}th period"),
+    StreamSpec("viz", "crane", "foxglove.SceneUpdate", 20.0, False,
+               description=f"the crane and its payload drawn in 3-D for viewers, every {VIZ_DECIMATION}th period"),
+    StreamSpec("@viz/<service>", "<stream>", "as the tapped stream", 20.0, False, recorded=False,
+               description=f"every {VIZ_DECIMATION}th sample of the streams with a tap (platform/state, plant/measurement, "
+                           "plant/state, controller/command, controller/status), published only while a live viewer "
+                           "subscribes"),
     StreamSpec(EACH_SERVICE, "", "liveliness token (no payload)", None, False, kind="liveliness",
                description="present while the service's Zenoh session is alive"),
 )
+
+
+VIZ_TAPPED = tuple(spec.name for spec in STREAMS if spec.viz_every)
+
+
+def _publications() -> dict[str, StreamSpec]:
+    return {spec.name: spec for spec in STREAMS if spec.kind == "publish" and spec.recorded}
+
+
+def by_name(name: str) -> StreamSpec:
+    """The STREAMS row of ``<service>/<stream>`` (or ``events``); per-service rows match any service."""
+    service, _, stream_name = name.rpartition("/")
+    return stream(service, stream_name)
+
+
+def topic(session: str, name: str) -> str:
+    """``hil/<session>/<name>`` for a stream of the table (``plant/state``, ``events``, ``recorder/health``, ...):
+    its key on Zenoh, and its topic in the recording."""
+    spec = by_name(name)
+    if not spec.service:
+        return spec.key(session)
+    service, _, stream_name = name.rpartition("/")
+    return key(session, service, stream_name)
+
+
+def message_class(spec: StreamSpec):
+    """The protobuf class of a stream's messages (hil.messages resolves heave_hil.* and foxglove.*)."""
+    from hil.messages import message_class_by_name
+
+    return message_class_by_name(spec.message_type)
+
+
+def recorded_types(session: str) -> dict[str, type]:
+    """Every recorded publication's key -> its message class, for the rows of one owner (a per-service row,
+    health, is matched when a service's sample arrives: `recorded_type_of_key`)."""
+    return {spec.key(session): message_class(spec) for spec in STREAMS
+            if spec.kind == "publish" and spec.recorded and spec.service != EACH_SERVICE
+            and not spec.service.startswith("@")}
+
+
+def recorded_type_of_key(session: str, data_key: str):
+    """The message class of a recorded key the table names (a per-service row matches any service), or None."""
+    prefix = f"{session_prefix(session)}/"
+    if not data_key.startswith(prefix):
+        return None
+    name = data_key[len(prefix):]
+    service, _, stream_name = name.rpartition("/")
+    for spec in STREAMS:
+        if (spec.kind == "publish" and spec.recorded and spec.stream == stream_name
+                and spec.service in (service, EACH_SERVICE) and not spec.service.startswith("@")):
+            return message_class(spec)
+    return None
+
+
+def spec_of_key(data_key: str) -> StreamSpec | None:
+    """The STREAMS row a concrete ``hil/<session>/...`` key belongs to (None: not a stream of the table)."""
+    parts = data_key.split("/", 2)
+    if len(parts) != 3 or parts[0] != ROOT:
+        return None
+    try:
+        return by_name(parts[2])
+    except KeyExprError:
+        return None
 
 
 def stream(service: str, stream_name: str) -> StreamSpec:
@@ -191,16 +271,18 @@ def _code(type_name: str) -> str:
 def streams_markdown() -> str:
     """The stream table as Markdown, for the project's docs."""
     lines = [
-        "| key expression | kind | message type | rate | control path | what |",
-        "|---|---|---|---|---|---|",
+        "| key expression | kind | message type | rate | control path | viz tap | recorded | what |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for spec in STREAMS:
         message = _code(spec.message_type)
         if spec.reply_type:
             message += f" → {_code(spec.reply_type)}"
         rate = "on demand" if spec.rate_hz is None else f"{spec.rate_hz:g} Hz"
+        tap = f"1 in {spec.viz_every}" if spec.viz_every else "-"
+        recorded = "yes" if spec.kind == "publish" and spec.recorded else "no"
         lines.append(
             f"| `{spec.pattern()}` | {spec.kind} | {message} | {rate} | "
-            f"{'yes' if spec.control else 'no'} | {spec.description} |"
+            f"{'yes' if spec.control else 'no'} | {tap} | {recorded} | {spec.description} |"
         )
     return "\n".join(lines) + "\n"

@@ -228,15 +228,20 @@ class Node:
         return keys.key(self.session_name, service or self.service, stream)
 
     # -- pub/sub/query ----------------------------------------------------------------------
-    def publisher(self, key_expr: str, control: bool, *, encoding: str | None = None,
-                  viz_every: int = 0) -> zenoh.Publisher | TappedPublisher:
+    def publisher(self, key_expr: str, control: bool | None = None, *, encoding: str | None = None,
+                  viz_every: int | None = None) -> zenoh.Publisher | TappedPublisher:
         """A publisher with the QoS of this node's time mode (`hil.transport.qos`).
 
+        control and viz_every default to the stream's row in the registry (`keys.STREAMS`; a key
+        not in it: off the control path, no tap). control: the control path's QoS.
         viz_every > 0: every that many puts the sample also goes to the stream's viz tap
         (`keys.viz_tap_key`), and only while a live viewer subscribes to it, so that a viewer
         makes the router forward a small fraction of the stream instead of all of it.
         Keep the returned object: Zenoh undeclares a publisher when it is dropped.
         """
+        spec = keys.spec_of_key(key_expr)
+        control = (spec.control if spec is not None else False) if control is None else control
+        viz_every = (spec.viz_every if spec is not None else 0) if viz_every is None else viz_every
         qos = publisher_qos(self.time_mode, control)
         if recovery.recorded(key_expr):
             publisher = recovery.declare_publisher(self.session, key_expr, encoding=encoding, **qos)

@@ -51,16 +51,9 @@ def recorded(key_expr: str) -> bool:
 
 
 def rate_of(key_expr: str) -> float | None:
-    """The nominal rate of a concrete key from the key table (None: on demand or not in it)."""
-    parts = key_expr.split("/")
-    if len(parts) == 3:  # hil/<session>/events
-        return None
-    if len(parts) != 4:
-        return None
-    try:
-        return keys.stream(parts[2], parts[3]).rate_hz
-    except keys.KeyExprError:
-        return None
+    """The nominal rate of a concrete key from the stream registry (None: on demand or not in it)."""
+    spec = keys.spec_of_key(key_expr)
+    return spec.rate_hz if spec is not None else None
 
 
 def publisher_options(key_expr: str) -> dict[str, Any]:

@@ -25,11 +25,11 @@ from hil.mavlink.peer import ClockOffset
 from hil.mavlink.watchdog import ValveState
 from hil.messages import codec
 from hil.messages.heave_hil_pb2 import LoopTiming
-from hil.recording.session_file import VIZ_DECIMATION
 from hil.safety import state_machine as safety
 from hil.safety.command_rule import decide_period
 from hil.safety.hardware import check_time_mode
 from hil.session.lockstep import PHASE_DONE, TICK_STREAM, tick_time_s
+from hil.transport import keys
 
 NAME = "plant"
 CONTROLLER = "controller"
@@ -75,17 +75,17 @@ class MavlinkPlant:
         self.rig_armed = False  # the rig acknowledged our arm
         self.faults: list[str] = []
         node = svc.node
-        self.meas_pub = node.publisher(node.key("measurement"), control=True)
-        self.state_pub = node.publisher(node.key("state"), control=False)
-        self.timing_pub = node.publisher(node.key("timing"), control=False)
+        self.meas_pub = node.publisher(node.key("measurement"))
+        self.state_pub = node.publisher(node.key("state"))
+        self.timing_pub = node.publisher(node.key("timing"))
         self.meas_publish_ns: dict[int, int] = {}  # k -> when measurement k went out (our clock)
         self.answer_ns: dict[int, int] = {}  # measurement_seq -> when its command arrived (our clock)
         self.commands_since_sample = 0
         self.misses = 0
-        self.viz_pub = node.publisher(node.key("crane", "viz"), control=False)
+        self.viz_pub = node.publisher(node.key("crane", "viz"))
         g = s.rig.geometry
         self.viz_geometry = (g.link1_length_m, g.link2_length_m, s.rig.payload.com_distance_m)
-        self.tick_pub = node.publisher(node.key(TICK_STREAM[1], TICK_STREAM[0]), control=True)
+        self.tick_pub = node.publisher(node.key(TICK_STREAM[1], TICK_STREAM[0]))
         self.t0_ns: int | None = None
         self.n = int(round(s.scenario.duration_s / s.control_dt_s))
         self.k = 0
@@ -205,7 +205,7 @@ class MavlinkPlant:
         arm = str(self.safety.arm)
         self.state_pub.put(codec.plant_state(codec.header(t, k, self.svc.boot, time.time_ns()), rt.truth,
                                              rt.valve_applied, rt.heave, arm, rt.load_holding_open))
-        if k % VIZ_DECIMATION == 0:
+        if k % keys.VIZ_DECIMATION == 0:
             self.viz_pub.put(codec.crane_scene((self.t0_ns or 0) + int(round(t * 1e9)), rt.truth.q, *self.viz_geometry))
 
     def on_status(self, st: RigStatus) -> None:
@@ -258,7 +258,6 @@ class MavlinkPlant:
 
 def run(svc) -> None:
     from hil.messages.heave_hil_pb2 import SessionStart
-    from hil.transport import keys
 
     key = parse_signing_key(svc.args.signing_key)
     plant = MavlinkPlant(svc, key)

@@ -26,7 +26,6 @@ from hil.messages import codec
 from hil.messages.heave_hil_pb2 import LoopTiming, PlatformState, SessionStart, Tick
 from hil.plant import model as plant_model
 from hil.plant.faults import sensor_fault_events
-from hil.recording.session_file import VIZ_DECIMATION
 from hil.safety import state_machine as safety
 from hil.safety.command_rule import decide_period
 from hil.session.heartbeat import preparing
@@ -81,10 +80,10 @@ class Plant:
         self.lhv_open = False
         node = svc.node
         self.meas_pub = svc.publisher_with_faults(
-            node.publisher(node.key("measurement"), control=True, viz_every=keys.VIZ_TAP_EVERY), "plant/measurement")
-        self.state_pub = node.publisher(node.key("state"), control=False, viz_every=keys.VIZ_TAP_EVERY)
-        self.tick_pub = node.publisher(node.key(TICK_STREAM[1], TICK_STREAM[0]), control=True)
-        self.viz_pub = node.publisher(node.key("crane", "viz"), control=False)
+            node.publisher(node.key("measurement")), "plant/measurement")
+        self.state_pub = node.publisher(node.key("state"))
+        self.tick_pub = node.publisher(node.key(TICK_STREAM[1], TICK_STREAM[0]))
+        self.viz_pub = node.publisher(node.key("crane", "viz"))
         g = s.rig.geometry
         self.viz_geometry = (g.link1_length_m, g.link2_length_m, s.rig.payload.com_distance_m)
         self.lock = threading.Lock()
@@ -147,7 +146,7 @@ class Plant:
         self.state_pub.put(codec.plant_state(self.svc.header(p.t, p.k), truth, out.u_applied,
                                              (plat.heave, plat.heave_rate, plat.heave_accel),
                                              str(out.arm_state), out.load_holding_open))
-        if p.k % VIZ_DECIMATION == 0:
+        if p.k % keys.VIZ_DECIMATION == 0:
             self.viz_pub.put(codec.crane_scene(self.epoch_ns + int(round(p.t * 1e9)), truth.q, *self.viz_geometry))
         for ev in out.events:
             self.svc.event(ev.kind, ev.detail, p.t)
@@ -394,7 +393,7 @@ class RealTimePlant:
         self.svc, self.plant, self.t0_ns = svc, plant, t0_ns
         s = svc.setup
         self.dt_s, self.plant_dt_s, self.substeps = s.control_dt_s, s.plant_dt_s, s.rig.timing.substeps
-        self.timing_pub = svc.node.publisher(svc.node.key("timing"), control=False)
+        self.timing_pub = svc.node.publisher(svc.node.key("timing"))
         self.platforms: dict[int, PlatformState] = {}  # by period index round(header.t / dt)
         self.meas_publish_ns: dict[int, int] = {}
         self.misses = 0
@@ -484,7 +483,7 @@ class RealTimePlant:
         plant.state_pub.put(codec.plant_state(svc.header(t, k), truth, plant.u_applied,
                                               (plat.heave, plat.heave_rate, plat.heave_accel),
                                               str(out.arm_state), out.load_holding_open))
-        if k % VIZ_DECIMATION == 0:
+        if k % keys.VIZ_DECIMATION == 0:
             plant.viz_pub.put(codec.crane_scene(self.t0_ns + int(round(t * 1e9)), truth.q, *plant.viz_geometry))
         for ev in events:
             svc.event(ev.kind, ev.detail, t)
