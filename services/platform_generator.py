@@ -27,6 +27,7 @@ from hil.session.lockstep import (
     wait_for_start,
 )
 from hil.transport import keys
+from services import platform_output
 from services._inject import Injections
 from services._shell import SeqTracker, Service, main_of
 
@@ -37,7 +38,7 @@ PHASE_PERIODS = 0.5  # real-time: state k+1 goes out at t_k + this many periods
 class Platform:
     def __init__(self, svc: Service, hardware=None):
         self.svc = svc
-        self.hardware = hardware  # hil.mavlink.platform_output.PlatformOutput, or None (no platform to drive)
+        self.hardware = hardware  # services.platform_output.PlatformOutput, or None (no platform to drive)
         s = svc.setup
         self.geometry = s.platform_geometry
         self.injections = Injections(svc, s.schedule)  # the motion, extended by `hil inject` (services._inject)
@@ -56,15 +57,12 @@ class Platform:
             self.viz_pub.put(codec.platform_transform(self.epoch_ns + int(round(t_s * 1e9)), st.pose))
 
 
-def run(svc: Service, hardware_flags=None) -> None:
+def run(svc: Service) -> None:
     node = svc.node
     box = Mailbox()
     svc.mailboxes.append(box)
-    hardware = None
-    if hardware_flags is not None:
-        from hil.mavlink.platform_output import PlatformOutput
-
-        hardware = PlatformOutput(svc, hardware_flags)
+    hardware_flags = platform_output.flags_of(svc.args)
+    hardware = platform_output.PlatformOutput(svc, hardware_flags) if hardware_flags is not None else None
     plat = Platform(svc, hardware)
     gaps = SeqTracker()
     join = lockstep_join(svc, plat) if svc.time_mode == "lockstep" else None
@@ -191,9 +189,5 @@ def real_time(svc: Service, plat: Platform, box: Mailbox) -> None:
 
 
 if __name__ == "__main__":
-    from hil.mavlink.platform_output import (
-        split_hardware_flags,  # --platform-rig udp:HOST:PORT (docs/rig-interface.md)
-    )
-
-    flags = split_hardware_flags()
-    main_of(NAME, "Stewart-platform motion generator", lambda svc: run(svc, flags))
+    main_of(NAME, "Stewart-platform motion generator", run, add_flags=platform_output.add_flags,
+            validate=platform_output.validate)  # --platform-rig udp:HOST:PORT (docs/rig-interface.md)

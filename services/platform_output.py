@@ -33,34 +33,33 @@ class HardwareFlags(NamedTuple):
     wait_s: float
 
 
-def split_hardware_flags(argv: list[str] | None = None) -> HardwareFlags | None:
-    """`services.platform_generator` entry: take our flags out of sys.argv (the rest is the service's).
+def add_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--platform-rig", default=None, metavar="udp:HOST:PORT",
+                   help="real time: drive the Stewart platform's controller at this MAVLink endpoint "
+                        "(docs/rig-interface.md); without it the states go on Zenoh only")
+    p.add_argument("--signing-key", default=None, metavar="HEX", help="MAVLink 2 signing key (64 hex digits)")
+    p.add_argument("--platform-wait-s", type=float, default=15.0,
+                   help="give up when the platform controller does not answer within this")
 
-    None without --platform-rig. Bad values, or a lockstep session with hardware, exit 2 with why."""
-    argv = sys.argv[1:] if argv is None else argv
-    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
-    pre.add_argument("--platform-rig", default=None, metavar="udp:HOST:PORT")
-    pre.add_argument("--signing-key", default=None, metavar="HEX")
-    pre.add_argument("--platform-wait-s", type=float, default=15.0)
-    known, rest = pre.parse_known_args(argv)
-    sys.argv = [sys.argv[0], *rest]
-    if known.platform_rig is None:
+
+def validate(args: argparse.Namespace) -> None:
+    """Before anything opens: hardware runs in real time, the endpoint is one MAVLink can open, the key parses."""
+    if args.platform_rig is None:
+        return
+    if args.time_mode != "real-time":
+        raise ValueError(f"--time-mode {args.time_mode} refused with --platform-rig: a Stewart platform is hardware "
+                         "and moves on the wall clock; it cannot wait for a lockstep session clock. Use --time-mode "
+                         "real-time, or leave out --platform-rig for lockstep.")
+    if not args.platform_rig.startswith(("udp:", "udpout:", "/dev/")):
+        raise ValueError(f"--platform-rig {args.platform_rig}: expected udp:HOST:PORT (or a serial device)")
+    parse_signing_key(args.signing_key)
+
+
+def flags_of(args: argparse.Namespace) -> HardwareFlags | None:
+    """The hardware output's settings (None without --platform-rig)."""
+    if args.platform_rig is None:
         return None
-    mode = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
-    mode.add_argument("--time-mode", default="lockstep")
-    time_mode = mode.parse_known_args(rest)[0].time_mode
-    try:
-        if time_mode != "real-time":
-            raise ValueError(f"--time-mode {time_mode} refused with --platform-rig: a Stewart platform is hardware and "
-                             "moves on the wall clock; it cannot wait for a lockstep session clock. Use --time-mode "
-                             "real-time, or leave out --platform-rig for lockstep.")
-        if not known.platform_rig.startswith(("udp:", "udpout:", "/dev/")):
-            raise ValueError(f"--platform-rig {known.platform_rig}: expected udp:HOST:PORT (or a serial device)")
-        key = parse_signing_key(known.signing_key)
-    except ValueError as exc:
-        print(f"platform: {exc}", file=sys.stderr, flush=True)
-        sys.exit(2)
-    return HardwareFlags(known.platform_rig, key, known.platform_wait_s)
+    return HardwareFlags(args.platform_rig, parse_signing_key(args.signing_key), args.platform_wait_s)
 
 
 class PlatformOutput:
