@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from hil.safety.command_rule import decide_period
@@ -57,7 +57,7 @@ def model(state, commands):
         return ArmState.SAFE, ZERO_U, bad
     last_t, last_u = state.command_t_s, state.command_u
     if good:
-        newest = max(good, key=lambda c: c.t_s)
+        newest = max(reversed(good), key=lambda c: (c.t_s, c.seq))  # of equal (t, seq): the later arrival
         if newest.t_s >= state.armed_at_s - 1e-9:  # one sent before the arm (a backlog) is no command after it
             last_t, last_u = newest.t_s, tuple(float(v) for v in newest.u)
     if NOW - last_t > CFG.stale_after_s + 1e-12:
@@ -80,6 +80,9 @@ def test_an_armed_period_ends_as_the_model_says(commands):
 @settings(max_examples=200, deadline=None)
 @given(period, st.randoms(use_true_random=False))
 def test_the_arrival_order_changes_nothing_but_the_order_of_the_events(commands, rnd):
+    valid = [c for c in commands if not check_command(CFG, c)]
+    # Equal t and seq with other spools is no single controller's stream: arrival order breaks that tie.
+    assume(len({(c.t_s, c.seq) for c in valid}) == len({(c.t_s, c.seq, c.u) for c in valid}))
     state = armed_state()
     shuffled = list(commands)
     rnd.shuffle(shuffled)

@@ -9,7 +9,6 @@ import fcntl
 import queue
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from hil_process import ROOT, HilProcess, hil_in_process
+from hil_process import HilProcess, hil_in_process
 
 from hil.messages.heave_hil_pb2 import Event
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
@@ -45,8 +44,10 @@ class Session(HilProcess):
         self._lock = take_turn()
         argv = ["run", scenario, "--mode", "real-time", "--out", str(out),
                 "--listen", self.endpoint, "--set", f"duration_s={duration_s}", *extra]
-        if rt_priority:
-            argv.append("--rt-priority")
+        argv.append("--rt-priority" if rt_priority else "--no-rt-priority")
+        # The tests judge a SAFE themselves (a stall of the host explains some, then they skip) and measure
+        # deadlines in benchmarks: the runner's verdict on either is tested on its own (test_verdict.py).
+        argv += ["--set", "session.fail_on_unplanned_safe=false", "--set", "session.max_missed_fraction=1.0"]
         super().__init__(*argv)
 
     def open_events(self) -> "Events":

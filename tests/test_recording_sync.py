@@ -86,7 +86,8 @@ def test_a_hole_zenoh_leaves_open_is_asked_of_the_publishers_cache(tmp_path):
     env = dict(os.environ, HIL_FAULT_RECORDER_SKIP="platform/state=100-104,plant/measurement=60-60")
     with take_turn():  # real-time sessions of parallel workers take turns
         done = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "paper-c", "--mode", "real-time",
-                               "--set", "duration_s=5.0", "--out", str(out)], cwd=ROOT, env=env,
+                               "--set", "duration_s=5.0", "--out", str(out), "--set", "session.fail_on_unplanned_safe=false",
+                               "--set", "session.max_missed_fraction=1.0"], cwd=ROOT, env=env,
                               capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     metadata, messages = read_mcap(out)

@@ -131,7 +131,8 @@ def cmd_run(args) -> int:
     if args.max_clock_offset_ms is not None and not args.max_clock_offset_ms > 0:
         raise UserError(f"--max-clock-offset-ms {args.max_clock_offset_ms}: expected a positive number of ms")
     outcome = run_session(args.scenario, args.set, mode=args.mode, out=Path(args.out) if args.out else None,
-                          tick_timeout_s=args.tick_timeout_s, rt_priority=args.rt_priority, arm=not args.no_arm,
+                          tick_timeout_s=args.tick_timeout_s, arm=not args.no_arm,
+                          rt_priority=args.mode == "real-time" if args.rt_priority is None else args.rt_priority,
                           listen=args.listen, loop_link=args.loop_link, viewer=args.viewer, backend=args.backend,
                           rig=args.rig, platform_rig=args.platform_rig, signing_key=args.signing_key,
                           max_clock_offset_ns=None if args.max_clock_offset_ms is None
@@ -272,8 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: base wait for a participant before a timeout alarm ends the run")
     p.add_argument("--review", action="store_true",
                    help="afterwards, review the recording: metrics.json, the paper's figures, an .rrd and review.html")
-    p.add_argument("--rt-priority", action="store_true",
-                   help="real-time: SCHED_FIFO and CPU pinning for platform, controller and plant, where the OS allows")
+    p.add_argument("--rt-priority", action=argparse.BooleanOptionalAction, default=None,
+                   help="real-time: SCHED_FIFO and CPU pinning for the router and the services, where the OS allows "
+                        "(the default in real time; --no-rt-priority shares the CPUs with every other job)")
     p.add_argument("--no-arm", action="store_true", help="do not arm the adapter: the valves stay neutral until `hil arm`")
     p.add_argument("--listen", default="tcp/127.0.0.1:0",
                    help="the router's endpoint (default: a free loopback port, printed as 'router ...'); "

@@ -60,9 +60,10 @@ def fig08(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] |
     longest = max(s.series.t_s[-1] for s in sessions)
     if damped and max(damped) < longest:  # compare over the damped run's window
         ax.set_xlim(0.0, max(damped))
-        ax.set_xlabel(f"session time [s]  (shown: the first {max(damped):.1f} s of {longest:.1f} s)")
+        ax.set_xlabel(f"session time [s]  (shown: the first {max(damped):.1f} s of {longest:.1f} s)"
+                      + _mark_session([ax], sessions))
     else:
-        ax.set_xlabel("session time [s]")
+        ax.set_xlabel("session time [s]" + _mark_session([ax], sessions))
     ax.set_ylabel("pendulum angle q4 [deg]")
     right.set_ylabel("compensation: lqr_velocity [m/s]")
     _align_zero(ax, right)
@@ -90,7 +91,7 @@ def fig09_10(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str
     axes[0].set_ylabel("x1 (local) [m]")
     axes[1].set_ylabel("x2 (local) [m]")
     axes[2].set_ylabel("pendulum angle q4 [deg]")
-    axes[2].set_xlabel("session time [s]  (grey: the move)")
+    axes[2].set_xlabel("session time [s]  (grey: the move)" + _mark_session(axes, sessions))
     axes[0].legend(fontsize=7, loc="best")
     axes[2].legend(fontsize=7, loc="best")
     axes[0].set_title("Figs. 9-10: tool-point tracking of a straight line, reference and measured")
@@ -114,7 +115,7 @@ def fig11(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] |
     axes[0].set_ylabel("vertical [m]")
     axes[1].set_ylabel("tool vertical error [mm]")
     axes[2].set_ylabel("pendulum angle q4 [deg]")
-    axes[2].set_xlabel("session time [s]")
+    axes[2].set_xlabel("session time [s]" + _mark_session(axes, sessions))
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
@@ -135,6 +136,24 @@ def write_figures(sessions: Sequence[ReviewSession], out_dir: Path) -> dict[str,
         if chosen:
             written[kind] = draw(chosen, out_dir / FIGURE_FILES[kind], legend_names(chosen))
     return written
+
+
+_SAFE_COLOR, _MISSED_COLOR = "tab:red", "tab:orange"
+
+
+def _mark_session(axes, sessions: Sequence[ReviewSession]) -> str:
+    """Shade every SAFE stretch and every run of missed deadlines on each axis; the x-label's note."""
+    safe = missed = False
+    for s in sessions:
+        v = s.verdict
+        for ax in axes:
+            for a, b in v.safe_intervals:
+                ax.axvspan(a, max(b, a + 0.005), color=_SAFE_COLOR, alpha=0.12, lw=0, zorder=0)
+            for a, b in v.missed_intervals:
+                ax.axvspan(a, max(b, a + 0.005), color=_MISSED_COLOR, alpha=0.35, lw=0, zorder=0)
+        safe, missed = safe or bool(v.safe_intervals), missed or bool(v.missed_intervals)
+    notes = [what for what, shown in (("red: adapter SAFE", safe), ("orange: deadlines missed", missed)) if shown]
+    return f"  ({'; '.join(notes)})" if notes else ""
 
 
 def _align_zero(left, right) -> None:

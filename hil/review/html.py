@@ -28,11 +28,12 @@ def _fmt(value) -> str:
 
 
 def _metrics_table(sessions: Sequence[ReviewSession]) -> str:
-    keys = list(dict.fromkeys(k for s in sessions for k in s.metrics))
+    rows_of = {id(s): {**s.metrics, **s.verdict.table()} for s in sessions}  # the metrics, then the session's arm story
+    keys = list(dict.fromkeys(k for s in sessions for k in rows_of[id(s)]))
     head = "".join(f"<th>{html.escape(s.path.name)}</th>" for s in sessions)
     rows = []
     for key in keys:
-        cells = "".join(f'<td class="num">{html.escape(_fmt(s.metrics.get(key)))}</td>' for s in sessions)
+        cells = "".join(f'<td class="num">{html.escape(_fmt(rows_of[id(s)].get(key)))}</td>' for s in sessions)
         rows.append(f"<tr><th>{html.escape(key)}</th>{cells}</tr>")
     return f'<table id="metrics"><tr><th>metric</th>{head}</tr>{"".join(rows)}</table>'
 

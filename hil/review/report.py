@@ -34,17 +34,16 @@ def truncation_note(s: ReviewSession) -> str:
 
 def metrics_document(sessions: Sequence[ReviewSession]) -> dict:
     return json_safe({"files": [{"path": str(s.path), "scenario": s.name, "truncated": s.truncated,
-                                 "metrics": s.metrics} for s in sessions]})
+                                 "metrics": s.metrics, "session": s.verdict.table()} for s in sessions]})
 
 
 def review(paths: Sequence[str | Path], out_dir: str | Path | None = None, *, html: bool = False,
            rrd: bool = True, progress: bool = True) -> ReviewOutput:
     """Open every recording, then write metrics.json, the figures, one .rrd per recording and
     (``html``) review.html into ``out_dir`` (default: the first file's directory)."""
+    from hil.progress import Progress
     from hil.review.figures import write_figures
     from hil.review.rrd import write_rrd
-
-    from hil.progress import Progress
 
     sessions = []
     with Progress(len(paths), "reading", enabled=progress) as bar:

@@ -110,6 +110,7 @@ class ReviewSession:
         self.pendulum_period_s = pendulum_period_from_config(config)
         self.figure_kinds = figure_kinds(scenario)
         self._metrics: dict | None = None
+        self._verdict = None
 
     # -- what the recording says ------------------------------------------------------------
     @property
@@ -136,6 +137,16 @@ class ReviewSession:
         if self._metrics is None:
             self._metrics = metrics_mod.compute(self.series, self.scenario, self.pendulum_period_s)
         return self._metrics
+
+    @property
+    def verdict(self):
+        """How the adapter spent the session: armed share, SAFE and missed-deadline intervals, the
+        runner's summary line (hil.review.verdict)."""
+        if self._verdict is None:
+            from hil.review.verdict import of_recording
+
+            self._verdict = of_recording(self.recording, self.session_name, self.scenario, armed_expected=False)
+        return self._verdict
 
     def frame(self, topic: str):
         """One stream as a pandas DataFrame (needs pandas, which heave-hil does not depend on).

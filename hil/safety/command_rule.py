@@ -5,9 +5,9 @@ commands in arrival order. The rule:
 
 * every refused command (undecodable, wrong shape, NaN, |u| > 1: `check_command`) gets a state-machine
   step of its own, in arrival order, so each is counted and named, and one while ARMED makes it SAFE;
-* of the acceptable commands only the newest by its header t is stepped: an older one that arrived in
-  the same period is superseded, never applied (a link that delivers late delivers a backlog at once);
-  a duplicate of it changes nothing;
+* of the acceptable commands only the newest by its header t (then seq) is stepped: an older one that
+  arrived in the same period is superseded, never applied (a link that delivers late delivers a backlog
+  at once); a duplicate of it changes nothing;
 * with no command at all, one step without (the deadman: a stale last command is a fault);
 * the operator's request and a fault the adapter's shell saw go with the first step.
 
@@ -43,7 +43,9 @@ def decide_period(config: SafetyConfig, state: SafetyState, now_s: float, comman
                   fault: str = "") -> PeriodDecision:
     refused = [c for c in commands if check_command(config, c)]
     valid = [i for i, c in enumerate(commands) if not check_command(config, c)]
-    newest = max(valid, key=lambda i: commands[i].t_s, default=-1)  # the first of equal t: duplicates are one
+    # The newest by (header t, seq); two arrivals of one command are one, and of two different commands with the
+    # same t and seq (nothing a single controller sends) the later arrival is the newer word.
+    newest = max(valid, key=lambda i: (commands[i].t_s, commands[i].seq, i), default=-1)
     steps: list[CommandIn | None] = [*refused, *([commands[newest]] if newest >= 0 else [])] or [None]
     events = []
     reset = False

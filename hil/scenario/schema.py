@@ -95,6 +95,16 @@ class RecordingSpec:
     session: str = "local"  # key expressions are hil/<session>/...
 
 
+@dataclass(frozen=True)
+class SessionSpec:
+    """What makes a `hil run` session a failure (non-zero exit), beyond a service that died."""
+
+    # Real time: the share of periods whose command may miss its deadline (a tenth of a percent).
+    max_missed_fraction: float = field(default=0.001, metadata={"min": 0.0, "max": 1.0})
+    # A SAFE that no fault, kill or operator request of the scenario explains fails the session.
+    fail_on_unplanned_safe: bool = True
+
+
 EVENT_KINDS = ("inject", "stop", "setpoint", "stream_fault", "sensor_fault", "kill")
 # Faults on the controller <-> plant link only: platform/state drives the simulated plant's physics,
 # so delaying it would move the simulated platform rather than delay a message.
@@ -197,6 +207,7 @@ class Scenario:
     controller: ControllerSpec = ControllerSpec()
     transport: TransportSpec = TransportSpec()
     recording: RecordingSpec = RecordingSpec()
+    session: SessionSpec = SessionSpec()
     events: tuple[EventSpec, ...] = ()  # [[events]]: timed injections, setpoints and faults
 
 

@@ -37,6 +37,8 @@ from hil.messages.heave_hil_pb2 import (
 from hil.recording.session_file import RecordingError
 from hil.review import metrics as metrics_mod
 from hil.review.series import load_session
+from hil.review.verdict import Verdict
+from hil.review.verdict import of_recording as verdict_of_recording
 from hil.scenario.build import build
 from hil.scenario.events import split_planned_kills
 from hil.scenario.schema import load_scenario
@@ -85,6 +87,7 @@ class RunOutcome:
     events: list[tuple[str, str, str]]  # (source, kind, detail)
     exit_codes: dict[str, int | None]
     expected: list[str] = field(default_factory=list)  # what a scenario's kill events caused, as planned
+    verdict: Verdict | None = None  # how the adapter spent the session (None: no recording to judge)
 
 
 def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", out: Path | None = None,
@@ -121,8 +124,14 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
     router = RouterProcess([listen], stop_timeout_s=STOP_TIMEOUT_S)
     endpoint = router.start()[0]
     say(f"router {endpoint}")
-    if rt_priority and mode == "real-time":
-        say(f"router real-time scheduling: {rt_router(router.process.pid)}")
+    if mode == "real-time":
+        said = rt_router(router.process.pid) if rt_priority else ""
+        if rt_priority:
+            say(f"router real-time scheduling: {said}")
+        if not rt_priority or "refused" in said:
+            say(f"real-time scheduling {'off (--no-rt-priority)' if not rt_priority else 'refused by the OS'}: the "
+                "loop shares the CPUs with every other job, and a busy host can delay a command past the adapter's "
+                "3-period deadman (SAFE); run as root or with CAP_SYS_NICE for SCHED_FIFO and CPU pinning")
     say(f"session {session}")
     node: Node | None = None
     viewer_proc = None  # --viewer: hil.playback.live_viewer in its own process (never on the loop's path)
@@ -199,9 +208,13 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
             if backend == "sim":
                 raise
             say(f"no metrics: {exc}")
+    verdict = None
+    if out.exists() and exit_codes.get("recorder") == 0:  # did the session do its job? (hil.review.verdict)
+        verdict = verdict_of_recording(out, session, sc, armed_expected=arm)
+        failures.extend(verdict.failures)
     failures, expected = split_planned_kills(loaded, failures, ticks_done, setup.control_dt_s)
     return RunOutcome(not failures, failures, ticks_done, n, wall_s, ticks_done / wall_s if wall_s else 0.0, out,
-                      metrics, events, exit_codes, expected)
+                      metrics, events, exit_codes, expected, verdict)
 
 
 def open_runner_node(session: str, endpoints: ZenohEndpoints, mode: str, inbox, say) -> tuple[Node, object]:
@@ -435,6 +448,8 @@ def print_outcome(outcome: RunOutcome) -> None:
     for source, kind, detail in outcome.events:
         if kind not in ("service_started", "service_stopped", "armed"):
             print(f"event {source} {kind}: {detail}")
+    if outcome.verdict is not None:
+        print(f"hil run: {outcome.verdict.summary}")
     for note in outcome.expected:
         print(f"hil run: as planned: {note}")
     for failure in outcome.failures:

@@ -98,6 +98,9 @@ def make_zenoh_config(
         put("connect/timeout_ms", CLIENT_CONNECT_TIMEOUT_MS)
         put("connect/retry", {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 2.0})
     put("timestamping/enabled", True)
+    # No shared-memory transport: our payloads are < 1 kB, and a process that ends by os._exit (the
+    # services, to skip a slow interpreter teardown) or a SIGKILL would leave its /dev/shm segment behind.
+    put("transport/shared_memory/enabled", False)
     # Without a file nothing implicit may remain; with a file, empty flags keep its lists.
     if endpoints.connect or endpoints.config_file is None:
         put("connect/endpoints", list(endpoints.connect))
