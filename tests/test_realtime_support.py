@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from hil_process import HilProcess, hil_in_process
+from hil_process import ROOT, HilProcess, hil_in_process  # noqa: F401  (ROOT: re-exported for the fault tests)
 
 from hil.messages.heave_hil_pb2 import Event
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
