@@ -11,23 +11,13 @@ import math
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from hil.safety.command_rule import decide_period
-from hil.safety.state_machine import (
-    INITIAL,
-    ZERO_U,
-    ArmState,
-    CommandIn,
-    OperatorRequest,
-    SafetyConfig,
-    SafetyInputs,
-    check_command,
-    step,
-)
+from test_adapter_safety import CFG, DT, GOOD_P, GOOD_Q  # the state machine's tests' limits and plant
 
-DT = 0.005
-CFG = SafetyConfig(control_period_s=DT, q_min=(0.3, 0.0, 0.0), q_max=(1.9, 2.0, 0.5), pressure_max_Pa=20e6)
+from hil.safety.command_rule import decide_period
+from hil.safety.state_machine import INITIAL, ZERO_U, ArmState, CommandIn, OperatorRequest, SafetyInputs, check_command, step
+
 NOW = 1.0  # the period's plant time, s
-GOOD = dict(joints=(1.0, 1.0, 0.25), pressures_Pa=(10e6, 10e6, 10e6))
+GOOD = dict(joints=GOOD_Q, pressures_Pa=GOOD_P)
 
 spool = st.floats(-1.0, 1.0, allow_nan=False)
 valid = st.builds(lambda age, u, seq: CommandIn(NOW - age, u, seq),
