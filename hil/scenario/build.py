@@ -126,14 +126,9 @@ def controller_params(sc: Scenario, rig: Rig) -> ControllerParams:
 def inverse_kinematics(rig: Rig, point_m: tuple[float, float], q3_m: float, source: str) -> tuple[float, float, float]:
     """Joints for a local tool point with the telescope at q3 (link 2 folded down: q2 > 0)."""
     g = rig.geometry
-    l1, reach = g.link1_length_m, g.link2_length_m + q3_m
-    r2 = point_m[0] ** 2 + point_m[1] ** 2
-    c2 = (r2 - l1 * l1 - reach * reach) / (2.0 * l1 * reach)
-    if not -1.0 <= c2 <= 1.0:
+    q = workspace.joints_for(g.link1_length_m, g.link2_length_m, point_m, q3_m)
+    if q is None:
         raise ConfigError(source, "task.point_m", f"{list(point_m)} m is out of the crane's reach with q3 = {q3_m} m")
-    q2 = math.acos(c2)
-    q1 = math.atan2(point_m[1], point_m[0]) + math.atan2(reach * math.sin(q2), l1 + reach * math.cos(q2))
-    q = (q1, q2, q3_m)
     for i, name in enumerate(("q1", "q2", "q3")):
         if not g.q_min[i] <= q[i] <= g.q_max[i]:
             raise ConfigError(source, "task.point_m",
