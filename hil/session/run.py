@@ -11,6 +11,9 @@ the recorder has the last tick's messages (by seq, with a timeout); stops everyt
 A service that exits early, a lockstep timeout alarm, or a run that does not finish in time
 ends the session with the failing participant named in `RunOutcome.failures`.
 
+Which module is which service, their flags, links, scheduling and stop are hil.session.processes;
+how the session went (SAFE by plan or not, missed deadlines) is judged at the end by hil.review.verdict.
+
 backend="mavlink" (real time only): the plant adapter drives the rig over MAVLink 2 and the
 platform generator drives the Stewart platform's controller (docs/rig-interface.md); without a
 `rig` endpoint the runner first starts `hil rig-emulator` on two free loopback UDP ports (rig and
