@@ -196,10 +196,6 @@ STREAMS: tuple[StreamSpec, ...] = (
 VIZ_TAPPED = tuple(spec.name for spec in STREAMS if spec.viz_every)
 
 
-def _publications() -> dict[str, StreamSpec]:
-    return {spec.name: spec for spec in STREAMS if spec.kind == "publish" and spec.recorded}
-
-
 def by_name(name: str) -> StreamSpec:
     """The STREAMS row of ``<service>/<stream>`` (or ``events``); per-service rows match any service."""
     service, _, stream_name = name.rpartition("/")
@@ -223,26 +219,21 @@ def message_class(spec: StreamSpec):
     return message_class_by_name(spec.message_type)
 
 
+def _recorded(spec: StreamSpec) -> bool:
+    """A publication the recorder keeps (not a tap: those are copies for viewers)."""
+    return spec.kind == "publish" and spec.recorded and not spec.service.startswith("@")
+
+
 def recorded_types(session: str) -> dict[str, type]:
     """Every recorded publication's key -> its message class, for the rows of one owner (a per-service row,
     health, is matched when a service's sample arrives: `recorded_type_of_key`)."""
-    return {spec.key(session): message_class(spec) for spec in STREAMS
-            if spec.kind == "publish" and spec.recorded and spec.service != EACH_SERVICE
-            and not spec.service.startswith("@")}
+    return {spec.key(session): message_class(spec) for spec in STREAMS if _recorded(spec) and spec.service != EACH_SERVICE}
 
 
 def recorded_type_of_key(session: str, data_key: str):
-    """The message class of a recorded key the table names (a per-service row matches any service), or None."""
-    prefix = f"{session_prefix(session)}/"
-    if not data_key.startswith(prefix):
-        return None
-    name = data_key[len(prefix):]
-    service, _, stream_name = name.rpartition("/")
-    for spec in STREAMS:
-        if (spec.kind == "publish" and spec.recorded and spec.stream == stream_name
-                and spec.service in (service, EACH_SERVICE) and not spec.service.startswith("@")):
-            return message_class(spec)
-    return None
+    """The message class of a recorded key of this session (a per-service row matches any service), or None."""
+    spec = spec_of_key(data_key) if data_key.startswith(f"{session_prefix(session)}/") else None
+    return message_class(spec) if spec is not None and _recorded(spec) else None
 
 
 def spec_of_key(data_key: str) -> StreamSpec | None:
