@@ -14,12 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-SERVICE_MODULES = {
-    "recorder": "services.recorder",
-    "platform": "services.platform_generator",
-    "plant": "services.plant_adapter",
-    "controller": "services.controller",
-}
+from hil.session.processes import (
+    SERVICES as SERVICE_MODULES,  # service name -> its module, as `hil run` starts it
+)
+
 SERVICE_NAMES: tuple[str, ...] = tuple(SERVICE_MODULES)
 ACTUATOR_SERVICES = frozenset({"plant", "platform"})
 DEPENDS_ON: dict[str, tuple[str, ...]] = {
@@ -28,7 +26,6 @@ DEPENDS_ON: dict[str, tuple[str, ...]] = {
     "plant": ("recorder",),
     "controller": ("plant",),
 }
-STOP_ORDER: tuple[str, ...] = ("platform", "controller", "plant", "recorder")
 RESTART_POLICIES = ("never", "on-failure")
 # Flags (taking one value each) a start request may pass to a service.
 ALLOWED_FLAGS = frozenset({"--session", "--connect", "--mode", "--time-mode", "--scenario", "--set",

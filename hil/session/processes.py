@@ -32,6 +32,8 @@ SERVICES = {  # service name -> module
     "controller": "services.controller",
     "plant": "services.plant_adapter",
 }
+# Stopped in this order: the motion first, then the loop, the recorder last (it keeps the evidence).
+STOP_ORDER: tuple[str, ...] = ("platform", "controller", "plant", "recorder")
 READY_TIMEOUT_S = 30.0  # a service neither ready nor showing progress for this long has stalled
 # A clean stop of a loaded 2-core host can take seconds; a hang is still killed. 6 s was overrun twice
 # in CI in the all-peer lockstep layout (the recorder once, the plant once; not reproduced locally).
@@ -204,7 +206,7 @@ def peer_args(loop_link: str, name: str, endpoints: dict[str, str], started: lis
 
 
 def stop_all(children: dict[str, Child], say, order: list[str] | None = None) -> dict[str, int | None]:
-    order = [n for n in (order or ("platform", "controller", "plant", "recorder")) if n in children]
+    order = [n for n in (order or STOP_ORDER) if n in children]
     for name in order:
         c = children[name]
         if c.process.poll() is None:
