@@ -323,6 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_replay_parsers(sub)  # replay, view
     _add_rig_emulator_parser(sub)
 
+    p = sub.add_parser("prepare", help="compile every numba kernel ahead (./dev does it before run, test, bench)")
+    p.add_argument("--quiet", action="store_true", help="say only what compiled (a step of over 2 s) or failed")
+    p.set_defaults(func=lambda a: __import__("hil.cli.prepare", fromlist=["main"]).main(["--quiet"] if a.quiet else []))
+
     p = sub.add_parser("router", help="run a Zenoh router in this process", add_help=False)
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_router)

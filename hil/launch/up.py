@@ -26,9 +26,9 @@ from pathlib import Path
 from hil.config import ConfigError
 from hil.launch import protocol as proto
 from hil.launch.manifest import Manifest, load_manifest
-from hil.launch.policy import STOP_ORDER, start_levels
+from hil.launch.policy import start_levels
 from hil.review import metrics as metrics_mod
-from hil.session.processes import SessionFailed
+from hil.session.processes import STOP_ORDER, SessionFailed
 from hil.session.run import (
     RunOutcome,
     drive_run,
