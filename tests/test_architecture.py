@@ -57,3 +57,20 @@ def test_a_forbidden_import_breaks_its_contract(copy, module, line, broken):
         path.write_text(original)
     assert done.returncode != 0, done.stdout[-2000:]
     assert f"{broken}" in done.stdout and "BROKEN" in done.stdout, done.stdout[-3000:]
+
+
+def test_every_module_imports():
+    """Each module of the packages imports on its own (a name moved or tidied away shows here, not in a service)."""
+    import importlib
+
+    failures = []
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            if path.name == "__main__.py" or "heave_hil_pb2" in path.name:
+                continue
+            module = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+            try:
+                importlib.import_module(module)
+            except Exception as exc:  # the test names every module that does not import, and why
+                failures.append(f"{module}: {type(exc).__name__}: {exc}")
+    assert not failures, "\n".join(failures)
