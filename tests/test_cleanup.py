@@ -76,7 +76,13 @@ def run_until(tmp_path, free_port, trigger: str, act) -> tuple[int, str, dict[st
         if line.startswith(trigger):
             act(runner, pids)
             break
-    out, err = runner.communicate(timeout=60)
+    # The runner's stop may take each service's stop timeout in turn and the router's (10 s each, 50 s in all).
+    try:
+        out, err = runner.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        runner.kill()
+        out, err = runner.communicate()
+        raise AssertionError(f"the runner did not end within 120 s of {trigger!r}:\n{''.join(lines)}{out}{err}")
     return runner.returncode, "".join(lines) + out + err, pids, port
 
 
