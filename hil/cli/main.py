@@ -103,13 +103,15 @@ def cmd_router(args) -> int:
     return router_main(args.rest)
 
 
-def _stop_on_sigterm() -> None:
-    """SIGTERM (systemd stop, kill) ends a runner like Ctrl-C: its finally blocks stop the services it
-    started, instead of the default exit that would orphan them."""
+def _stop_on_signals() -> None:
+    """SIGTERM (systemd stop, kill) and SIGINT end a runner like Ctrl-C: its finally blocks stop the services
+    it started, instead of the default exit that would orphan them. SIGINT explicitly too: a process started
+    in the background by a script inherits SIGINT ignored, and Python then keeps it ignored."""
     def interrupt(_signum, _frame):
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGINT, interrupt)
 
 
 def cmd_run(args) -> int:
@@ -339,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_router(argparse.Namespace(rest=argv[1:]))
     args = build_parser().parse_args(argv)
     if argv[:1] in (["run"], ["up"]):  # the commands that start services for a session
-        _stop_on_sigterm()
+        _stop_on_signals()
     try:
         return args.func(args)
     except _known_errors() as exc:
