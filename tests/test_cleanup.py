@@ -111,3 +111,24 @@ def test_a_failing_session_stops_everything_it_started_and_says_why(tmp_path, fr
     assert code == 1, said
     assert "hil run: FAILED: " in said and "controller" in said, said
     assert_nothing_left(pids, port, tmp_path / "tmp", before, said)
+
+
+def test_hil_sims_writer_process_does_not_outlive_a_killed_sim(tmp_path):
+    """The MCAP writer of `hil sim` is a child process: a SIGKILLed sim (a timeout) must not leave it behind."""
+    sim = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "sim", "paper-c", "--set", "duration_s=600",
+                            "--out", str(tmp_path / "sim.mcap")], cwd=ROOT, text=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    parent = psutil.Process(sim.pid)
+    writer = None
+    for line in sim.stderr:  # the progress bar: the writer runs once periods are being played
+        writer = next(iter(parent.children()), None)
+        if writer is not None:
+            break
+    assert writer is not None, "no writer process seen"
+    sim.kill()
+    sim.wait(30)
+    try:
+        writer.wait(30)  # psutil: returns once it is gone, raises TimeoutExpired if it stays
+    except psutil.TimeoutExpired:
+        writer.kill()  # the test's own mess, not the next test's
+        raise AssertionError("the writer process outlived the killed sim by 30 s") from None

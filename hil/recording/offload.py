@@ -18,11 +18,17 @@ _FRAME = struct.Struct("<HIQQI")  # channel index, payload length, log time, pub
 _BATCH_MESSAGES = 512
 
 
-def _child(conn, path: str, flush_interval_s: float) -> None:
+def _child(conn, parent_end, path: str, flush_interval_s: float) -> None:
+    parent_end.close()  # our copy of the parent's end (fork): with it closed, the parent's death is an EOF here
     channel_ids: list[int] = []
+    orphaned = False
     with McapRecorder(path, flush_interval_s=flush_interval_s, validate_payloads=False) as rec:
         while True:
-            kind, body = conn.recv()
+            try:
+                kind, body = conn.recv()
+            except EOFError:  # the parent died (a kill, a test's timeout): close the file, never outlive it
+                orphaned = True
+                break
             if kind == "frames":
                 frames = []
                 offset, end = 0, len(body)
@@ -42,7 +48,8 @@ def _child(conn, path: str, flush_interval_s: float) -> None:
             elif kind == "close":
                 break
         stats = rec.close()
-    conn.send(stats)
+    if not orphaned:
+        conn.send(stats)
     conn.close()
 
 
@@ -52,7 +59,7 @@ class RecorderProcess:
     def __init__(self, path: Path | str, flush_interval_s: float = 0.1):
         ctx = mp.get_context("fork")  # the child needs nothing but what is already imported
         self._conn, child_conn = ctx.Pipe()
-        self._proc = ctx.Process(target=_child, args=(child_conn, str(path), flush_interval_s), daemon=True)
+        self._proc = ctx.Process(target=_child, args=(child_conn, self._conn, str(path), flush_interval_s), daemon=True)
         self._proc.start()
         child_conn.close()
         self._index: dict[str, int] = {}
