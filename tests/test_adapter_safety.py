@@ -211,3 +211,12 @@ def test_a_command_sent_before_the_arm_neither_moves_the_valves_nor_trips_the_re
     assert out.arm_state is ArmState.ARMED and out.u_applied == ZERO_U and kinds(out) == ["armed"]
     state, out = step(CFG, state, SafetyInputs(4.52, command=CommandIn(4.515, U), joints=GOOD_Q, pressures_Pa=GOOD_P))
     assert out.arm_state is ArmState.ARMED and out.u_applied == U
+
+
+def test_a_malformed_arm_request_is_refused_with_why_and_queues_nothing():
+    from hil.messages.heave_hil_pb2 import ArmReply
+    from services.plant_adapter.arm_query import answer_arm_request
+
+    queue: list = []
+    reply = ArmReply.FromString(answer_arm_request(b"\x0a\xff\xff", True, ArmState.DISARMED, queue, "the next period"))
+    assert not reply.accepted and reply.detail.startswith("not a heave_hil.ArmRequest") and queue == []

@@ -30,6 +30,7 @@ from hil.safety.command_rule import decide_period
 from hil.safety.hardware import check_time_mode
 from hil.session.lockstep import PHASE_DONE, TICK_STREAM, tick_time_s
 from hil.transport import keys
+from services.plant_adapter import arm_query
 
 NAME = "plant"
 CONTROLLER = "controller"
@@ -109,13 +110,7 @@ class MavlinkPlant:
             self.u_held = tuple(float(v) for v in cmd.u)
 
     def on_arm(self, query) -> None:
-        from services.plant_adapter.arm_query import answer_arm_request
-
-        payload = query.payload.to_bytes() if query.payload is not None else b""
-        with self.lock:
-            reply = answer_arm_request(payload, self.controller_alive, self.safety.arm, self.operator,
-                                       "the next rig sample")
-        query.reply(query.key_expr, reply)
+        arm_query.answer_query(query, self, "the next rig sample")
 
     def set_alive(self, alive: bool) -> None:
         with self.lock:

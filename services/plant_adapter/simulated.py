@@ -49,7 +49,7 @@ from hil.sim.loop import (
 )
 from hil.transport import keys
 from services._shell import SeqTracker, Service
-from services.plant_adapter.arm_query import answer_arm_request
+from services.plant_adapter import arm_query
 
 NAME = "plant"
 DESCRIPTION = "plant adapter, simulated backend: the simulated rig in this process, with the arm state machine"
@@ -96,11 +96,7 @@ class Plant:
 
     # -- operator and liveliness (Zenoh threads) ----------------------------------------
     def on_arm(self, query) -> None:
-        payload = query.payload.to_bytes() if query.payload is not None else b""
-        with self.lock:
-            reply = answer_arm_request(payload, self.controller_alive, self.safety.arm, self.operator,
-                                       "the next plant period")
-        query.reply(query.key_expr, reply)
+        arm_query.answer_query(query, self, "the next plant period")
 
     def take_operator(self) -> safety.OperatorRequest | None:
         with self.lock:
