@@ -28,6 +28,7 @@ from hil.scenario import events
 from hil.scenario.build import SessionSetup, build
 from hil.scenario.schema import EventSpec, load_scenario
 from hil.session.heartbeat import preparing
+from hil.session.scheduling import AUTO_CPU, default_cpus
 from hil.session.lockstep import Timeouts
 from hil.transport import keys
 from hil.transport.config import add_common_flags, endpoints_from_args
@@ -77,9 +78,26 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--lease-ms", type=int, default=None, help="Zenoh link lease")
     p.add_argument("--rt-priority", type=int, default=None, metavar="PRIO",
                    help="real-time: ask for SCHED_FIFO at this priority (1-99) before Zenoh starts its threads")
-    p.add_argument("--cpu", type=int, action="append", default=[], metavar="N",
-                   help="real-time: pin the process to these CPUs (repeatable)")
+    p.add_argument("--cpu", type=_cpu_flag, action="append", default=[], metavar="N",
+                   help="real-time: pin the process to these CPUs (repeatable); 'auto': by hil.session.scheduling's "
+                        "rule on this host's CPUs")
     return p
+
+
+def _cpu_flag(text: str) -> int | str:
+    if text == AUTO_CPU:
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a CPU number or {AUTO_CPU!r}") from None
+
+
+def resolve_cpus(service: str, asked: list[int | str]) -> list[int]:
+    """--cpu values as CPU numbers: 'auto' is the scheduling rule's choice among this process's CPUs."""
+    if AUTO_CPU in asked:
+        return default_cpus(service, os.sched_getaffinity(0))
+    return [int(c) for c in asked]
 
 
 def apply_rt_priority(priority: int | None, cpus: list[int]) -> list[str]:
@@ -177,7 +195,7 @@ class Service:
             # A Zenoh callback waiting for the GIL gets it within 0.2 ms, not Python's default 5 ms.
             sys.setswitchinterval(REAL_TIME_SWITCH_INTERVAL_S)
         if self.time_mode == "real-time" and (self.args.rt_priority is not None or self.args.cpu):
-            self.rt_problems = apply_rt_priority(self.args.rt_priority, self.args.cpu)
+            self.rt_problems = apply_rt_priority(self.args.rt_priority, resolve_cpus(self.name, self.args.cpu))
             rt = "; ".join(self.rt_problems) if self.rt_problems else (
                 f"SCHED_FIFO {self.args.rt_priority}" if self.args.rt_priority is not None else "normal scheduling")
             rt += f", CPUs {sorted(os.sched_getaffinity(0))}"

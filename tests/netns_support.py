@@ -101,12 +101,14 @@ class Lab:
     def manifest(self, *, time_mode: str = "lockstep", duration_s: float = 2.0, extra: str = "",
                  connect: dict[str, str] | None = None, operator_config: str | None = None,
                  service_configs: dict[str, str] | None = None, placement: dict[str, list[str]] | None = None,
-                 name: str = "lab", routers: str | None = None) -> Path:
-        """A manifest for these hosts: recorder on ops, controller and platform on ctl, plant on rig."""
+                 name: str = "lab", routers: str | None = None, sets: tuple[str, ...] = ()) -> Path:
+        """A manifest for these hosts: recorder on ops, controller and platform on ctl, plant on rig.
+        sets: more scenario overrides (KEY=VALUE) after the duration."""
         placement = placement or {"ops": ["recorder"], "ctl": ["controller", "platform"], "rig": ["plant"]}
         connect = connect or {}
+        overrides = ", ".join(f'"{o}"' for o in (f"duration_s={duration_s}", *sets))
         text = [f'[session]\nname = "{name}"\nscenario = "paper-c"\ntime_mode = "{time_mode}"\n'
-                f'set = ["duration_s={duration_s}"]\nlease_ms = 1000\n{extra}',
+                f'set = [{overrides}]\nlease_ms = 1000\n{extra}',
                 f'[operator]\nconnect = ["{self.endpoint()}"]\n'
                 + (f'zenoh_config = "{operator_config}"\n' if operator_config else ""),
                 routers if routers is not None else f'[routers.lab]\nhost = "ops"\nlisten = ["{self.endpoint()}"]\n']

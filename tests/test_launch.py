@@ -66,10 +66,55 @@ def test_a_good_manifest_places_every_service():
     (("session", "time_mode"), "fast", r"session.time_mode: expected one of"),
     (("operator", "connect"), ["10.0.0.1:7447"], r"operator.connect: connect endpoint '10.0.0.1:7447'"),
     (("operator",), None, r"m.toml: operator: missing required table"),
+    (("services", "plant", "priority"), 120, r"services.plant.priority: .*120"),
+    (("services", "plant", "cpus"), [-1], r"services.plant.cpus: \[-1\]: expected CPU numbers >= 0"),
+    (("hosts", "rig", "rt_priority"), "yes", r"hosts.rig.rt_priority: expected"),
 ])
 def test_manifest_errors_name_the_file_and_key(path, value, message):
     with pytest.raises(ConfigError, match=message):
         parse_manifest(patched(path, value), "m.toml")
+
+
+def test_real_time_services_are_scheduled_as_hil_run_schedules_them_unless_the_manifest_opts_out():
+    """Real time: every service gets SCHED_FIFO by hil.session.scheduling's rule, pinned on its own host
+    (--cpu auto) unless the manifest names CPUs; the most specific of service, host and session decides."""
+    from hil.launch.up import service_flags
+
+    real_time = patched(("session", "time_mode"), "real-time")
+    m = parse_manifest(real_time, "m.toml")
+    assert m.placements["plant"].rt_flags == ("--rt-priority", "50", "--cpu", "auto")
+    assert m.placements["controller"].rt_flags == ("--rt-priority", "50", "--cpu", "auto")
+    assert m.placements["recorder"].rt_flags == ("--rt-priority", "40")  # below the loop, unpinned
+    assert service_flags(m, "plant")[-4:] == ["--rt-priority", "50", "--cpu", "auto"]
+    assert all(not p.rt_flags for p in parse_manifest(GOOD, "m.toml").placements.values())  # lockstep: none
+    real_time["hosts"]["ctl"]["rt_priority"] = False
+    real_time["services"] = {"controller": {"rt_priority": True, "priority": 60, "cpus": [0, 1]}}
+    m = parse_manifest(real_time, "m.toml")
+    assert m.placements["platform"].rt_flags == ()  # its host's opt-out
+    assert m.placements["controller"].rt_flags == ("--rt-priority", "60", "--cpu", "0", "--cpu", "1")
+    real_time["session"]["rt_priority"] = False
+    m = parse_manifest(real_time, "m.toml")
+    assert m.placements["plant"].rt_flags == () and m.placements["controller"].rt_flags != ()
+
+
+@pytest.mark.parametrize("service, allowed, expected", [
+    ("controller", {0, 1}, [0]), ("plant", {0, 1}, [1]), ("platform", {0, 1}, [1]), ("recorder", {0, 1}, []),
+    ("controller", {3}, [3]), ("plant", {3}, [3]), ("plant", {2, 5, 7}, [7]),
+])
+def test_the_scheduling_rule_keeps_plant_and_controller_apart_where_it_can(service, allowed, expected):
+    from hil.session.scheduling import default_cpus
+
+    assert default_cpus(service, allowed) == expected
+
+
+def test_cpu_auto_resolves_on_the_services_own_host():
+    import os
+
+    from services._shell import resolve_cpus
+
+    mine = sorted(os.sched_getaffinity(0))
+    assert resolve_cpus("controller", ["auto"]) == [mine[0]] and resolve_cpus("plant", ["auto"]) == [mine[-1]]
+    assert resolve_cpus("plant", [0, 1]) == [0, 1]
 
 
 def test_start_order_follows_dependencies():
@@ -122,3 +167,34 @@ def test_relay_delivery_keeps_order_and_adds_the_delay():
         due = delivery_time_s(read, 0.001, 0.0005, previous, rng)
         assert due >= previous and read + 0.001 <= due <= max(previous, read + 0.0015)
         previous = due
+
+
+def test_the_agent_forwards_a_services_heartbeats_as_preparing_events(tmp_path):
+    """A service still compiling says so on stderr (hil.session.heartbeat); its agent publishes each such
+    line as a "preparing" event, which `hil up`'s readiness wait takes as progress, and keeps them out of
+    the stderr tail it reports on an exit."""
+    import threading
+
+    from hil.launch.agent import Supervisor
+
+    child = tmp_path / "python"  # stands in for the interpreter: the agent runs `<python> -m <module> ...`
+    child.write_text("#!/bin/sh\necho \"preparing plant: compiling the plant's kernels, 2 s\" >&2\n"
+                     "echo 'plant: an ordinary line' >&2\nexit 3\n")
+    child.chmod(0o755)
+    events: list[proto.ProcessEvent] = []
+    exited = threading.Event()
+
+    def publish(payload: bytes) -> None:
+        event = proto.decode_event(payload)  # what goes out decodes: the kind is one of EVENT_KINDS
+        events.append(event)
+        if event.kind == "exited":
+            exited.set()
+
+    agent = Supervisor("rig", tmp_path, publish, python=str(child))
+    reply = agent.start(proto.StartRequest("lab", "plant", ()))
+    assert reply.ok, reply.error
+    assert exited.wait(30), [e.kind for e in events]
+    assert [(e.kind, e.detail) for e in events if e.kind == "preparing"] == [
+        ("preparing", "compiling the plant's kernels, 2 s")]
+    assert events[-1].exit_code == 3 and events[-1].stderr_tail == ("plant: an ordinary line",)
+    agent.stop_everything(timeout_s=5.0)

@@ -8,6 +8,7 @@ Skipped with the reason when that is not possible (not root, no `ip`).
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -71,6 +72,7 @@ def test_lockstep_session_across_three_hosts_recorded_on_one(lab):
     up.wait_line(r"^all services ready", 60)
     up.wait_line(r"^finished: 400/400 ticks", 60)
     assert up.finish(60) == 0, up.output()
+    assert "hil up: ended ARMED; armed 100.0 % of the session" in up.output(), up.output()  # the verdict
     rec = open_recording(lab.tmp / "lockstep.mcap")
     states = rec.stream("hil/lockstep/plant/state")
     assert list(states["header.seq"]) == list(range(400))  # every tick, recorded on ops
@@ -105,7 +107,13 @@ def test_link_cut_makes_plant_safe_and_only_rearm_resumes(lab):
     assert arm.finish(30) == 0, arm.output()
     assert "armed" in arm.output()
     code = up.finish(90)
-    assert code == 0, up.output()
+    # The cut is no plan of the scenario: hil up's verdict says so and fails the session, and nothing else
+    # failed (a loaded host may add missed deadlines beyond session.max_missed_fraction: also the verdict's).
+    failed = [line for line in up.output().splitlines() if line.startswith("hil up: FAILED: ")]
+    assert code == 1 and failed, up.output()
+    assert failed[0].startswith("hil up: FAILED: SAFE at t = ") and "by no plan of the scenario" in failed[0], failed
+    assert all("by no plan" in line or "deadlines" in line for line in failed), failed
+    assert re.search(r"^hil up: went SAFE \d+ time\(s\), first at t = ", up.output(), re.M), up.output()
     rec = open_recording(lab.tmp / "linkcut.mcap")
     states = rec.stream("hil/linkcut/plant/state")
     # Nothing of the cut is lost: what rig published while cut off reached the file once it healed. Away

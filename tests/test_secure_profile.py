@@ -117,6 +117,9 @@ def test_only_the_controller_gets_valve_commands_applied(lab):
     the adapter, which refuses it, so the path is live and the ACL is what stopped the others."""
     certs = lab.certs
     manifest = lab.manifest(name="secure", time_mode="real-time", duration_s=3.0,
+                            # The ACL is tested here: the probe's NaN makes the adapter SAFE on purpose, and the
+                            # host's timing is not the point.
+                            sets=("session.fail_on_unplanned_safe=false", "session.max_missed_fraction=1.0"),
                             operator_config=str(certs / "operator.json5"),
                             service_configs={s: str(certs / f"{s}.json5")
                                              for s in ("recorder", "controller", "platform", "plant")})
@@ -134,6 +137,7 @@ def test_only_the_controller_gets_valve_commands_applied(lab):
     controller.send("go")
     controller.wait_line(r"^sent 1 ", 30)
     assert up.finish(90) == 0, up.output()
+    assert "hil up: ended SAFE at t = " in up.output() and ": invalid input; armed " in up.output(), up.output()
     rec = open_recording(lab.tmp / "secure.mcap")
     # Every refused command is an invalid_input event of the adapter, armed or not (hil.safety.state_machine).
     refused = [e for e in rec.stream("hil/secure/events") if e.source == "plant" and e.kind == "invalid_input"]

@@ -26,6 +26,7 @@ from pathlib import Path
 from hil.launch import protocol as proto
 from hil.launch.policy import ACTUATOR_SERVICES, PolicyError, RestartPolicy, effective_policy, restarted_out, service_argv, should_restart
 from hil.transport.config import ZenohConfigError, add_common_flags, endpoints_from_args
+from hil.session.heartbeat import heartbeat_of
 
 STDERR_TAIL_LINES = 20
 DESCRIPTION = "Start, stop and watch heave-hil services on this host (one agent per machine)."
@@ -115,8 +116,12 @@ class Supervisor:
     def _watch(self, m: Managed, process: subprocess.Popen) -> None:
         with open(m.log_path, "a", buffering=1) as log:
             for line in process.stderr:
-                m.stderr_tail.append(line.rstrip("\n"))
                 log.write(line)
+                beat = heartbeat_of(line)
+                if beat is not None:  # forwarded, so the runner's readiness wait sees work, not a stall
+                    self._event(m, "preparing", detail=beat[1])
+                    continue
+                m.stderr_tail.append(line.rstrip("\n"))
         code = process.wait()
         with self.lock:
             if m.process is not process:

@@ -24,6 +24,11 @@ service missing or placed twice: a `ConfigError` naming the file and the key)::
     [services.recorder]           # optional per-service options
     out = "out/lab.mcap"
 
+    [services.plant]              # real-time scheduling (default: as hil run --mode real-time gives it)
+    rt_priority = true            # also per host ([hosts.NAME] rt_priority) and per session
+    priority = 50                 # SCHED_FIFO 1-99
+    cpus = [1]                    # default: chosen on the host (hil.session.scheduling)
+
 `deploy/manifests/lab-3hosts.toml` is a complete example.
 """
 from __future__ import annotations
@@ -35,6 +40,7 @@ from typing import Literal
 from hil.config import ConfigError
 from hil.config.typed import load_toml_file, load_typed
 from hil.launch.policy import ACTUATOR_SERVICES, SERVICE_NAMES, RestartPolicy
+from hil.session.scheduling import rt_flags
 from hil.transport.config import ZenohConfigError, ZenohEndpoints
 from hil.transport.keys import KeyExprError, check_chunk
 
@@ -53,6 +59,9 @@ class SessionSpec:
     # real-time: refuse to start when a service's clock is proven further than this from the runner's
     # (None: a quarter of the control period; hil.transport.clock_sync.default_max_offset_ns)
     max_clock_offset_ms: float | None = field(default=None, metadata={"min": 0.001, "unit": "ms"})
+    # real-time: SCHED_FIFO and CPU pinning for every service, as `hil run --mode real-time` gives them
+    # (hil.session.scheduling); a host or a service may opt out, a host that refuses it is said so
+    rt_priority: bool = True
 
 
 @dataclass(frozen=True)
@@ -74,6 +83,7 @@ class HostSpec:
     connect: tuple[str, ...]  # where this host's services (and its agent) attach
     services: tuple[str, ...] = ()
     zenoh_config: str | None = None  # default JSON5 file (on that host) for its services
+    rt_priority: bool | None = None  # real-time scheduling of this host's services (None: the session's)
 
 
 @dataclass(frozen=True)
@@ -82,6 +92,9 @@ class ServiceOptions:
     max_restarts: int = field(default=3, metadata={"min": 0, "max": 100})
     zenoh_config: str | None = None  # overrides the host's
     out: str | None = None  # recorder only: the MCAP file, on the recorder's host
+    rt_priority: bool | None = None  # real-time scheduling of this service (None: its host's, else the session's)
+    priority: int | None = field(default=None, metadata={"min": 1, "max": 99})  # SCHED_FIFO (None: the rule's)
+    cpus: tuple[int, ...] = ()  # pin to these CPUs of its host (empty: the rule picks from the host's own)
 
 
 @dataclass(frozen=True)
@@ -94,6 +107,7 @@ class Placement:
     zenoh_config: str | None
     restart: RestartPolicy
     out: str | None
+    rt_flags: tuple[str, ...] = ()  # real-time: --rt-priority / --cpu for the service (empty: normal scheduling)
 
 
 @dataclass(frozen=True)
@@ -173,6 +187,8 @@ def parse_manifest(data: dict, source: str) -> Manifest:
                               f"{service} drives actuators and is never restarted automatically; expected \"never\"")
         if opts.out is not None and service != "recorder":
             raise ConfigError(source, f"services.{service}.out", "only the recorder writes a file")
+        if any(cpu < 0 for cpu in opts.cpus):
+            raise ConfigError(source, f"services.{service}.cpus", f"{list(opts.cpus)}: expected CPU numbers >= 0")
     placements = {}
     for service, host_name in where.items():
         opts = options.get(service, ServiceOptions())
@@ -180,8 +196,17 @@ def parse_manifest(data: dict, source: str) -> Manifest:
         placements[service] = Placement(
             service, host_name, host.connect, opts.zenoh_config or host.zenoh_config,
             RestartPolicy(opts.restart, opts.max_restarts if opts.restart != "never" else 0),
-            (opts.out or f"out/{session.name}.mcap") if service == "recorder" else None)
+            (opts.out or f"out/{session.name}.mcap") if service == "recorder" else None,
+            _rt_flags(service, session, host, opts))
     return Manifest(source, session, operator, routers, hosts, placements)
+
+
+def _rt_flags(service: str, session: SessionSpec, host: HostSpec, opts: ServiceOptions) -> tuple[str, ...]:
+    """The most specific of service, host and session decides whether a real-time service is scheduled so."""
+    wanted = next(v for v in (opts.rt_priority, host.rt_priority, session.rt_priority) if v is not None)
+    if session.time_mode != "real-time" or not wanted:
+        return ()
+    return tuple(rt_flags(service, opts.priority, opts.cpus))
 
 
 def _table(data: dict, key: str, source: str) -> dict:

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 from hil.launch.policy import RestartPolicy
 
 OPS = ("start", "stop", "status")
-EVENT_KINDS = ("started", "exited", "restarted", "stopped")
+EVENT_KINDS = ("started", "exited", "restarted", "stopped", "preparing")  # preparing: a heartbeat of progress (detail: what)
 
 
 class ProtocolError(ValueError):

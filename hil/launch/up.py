@@ -71,7 +71,22 @@ def service_flags(m: Manifest, service: str) -> list[str]:
         flags += ["--zenoh-config", p.zenoh_config]
     if p.out:
         flags += ["--out", p.out]
-    return flags
+    return flags + list(p.rt_flags)
+
+
+def scheduling_summary(m: Manifest) -> str:
+    """How each service is asked to be scheduled; what a host refuses its service says when it starts."""
+    parts = []
+    for service, p in sorted(m.placements.items()):
+        if not p.rt_flags:
+            parts.append(f"{service} on {p.host} off (the manifest): it shares its CPUs with every other job, "
+                         "and a busy host can delay it past the adapter's deadman (SAFE)")
+            continue
+        flags = dict(zip(p.rt_flags[::2], p.rt_flags[1::2]))
+        cpus = [v for k, v in zip(p.rt_flags[::2], p.rt_flags[1::2]) if k == "--cpu"]
+        parts.append(f"{service} on {p.host} SCHED_FIFO {flags['--rt-priority']}"
+                     + (f", CPU {'/'.join(cpus)}" if cpus else ""))
+    return "; ".join(parts)
 
 
 def _request(agents, host: str, request, timeout_s: float = AGENT_TIMEOUT_S) -> proto.Reply:
@@ -167,6 +182,8 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
         raise
     try:
         say(f"session {session}: {n} ticks ({mode}); hosts {', '.join(m.hosts_in_use())}")
+        if mode == "real-time":
+            say(f"real-time scheduling: {scheduling_summary(m)}")
 
         def on_agent_event(host: str, payload: bytes) -> None:
             try:
@@ -175,6 +192,9 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                 say(f"agent {host}: undecodable event: {exc}")
                 return
             if ev.session != session:
+                return
+            if ev.kind == "preparing":  # a heartbeat from the service's host (hil.session.heartbeat)
+                inbox.put(("preparing", (ev.service, ev.detail)))
                 return
             if ev.kind in ("exited", "stopped"):
                 with exits_lock:
@@ -211,7 +231,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                 tracked[service] = Tracked(service, p.host)
                 pid = reply.processes[0].pid if reply.processes else 0
                 say(f"started {service} on {p.host} pid={pid}")
-            wait_until_ready(inbox, set(level), ready, events, failures, check, m.session.ready_timeout_s)
+            wait_until_ready(inbox, set(level), ready, events, failures, check, m.session.ready_timeout_s, say=say)
         say("all services ready")
         events_before_run = len(events)
         ticks_done, wall_s = drive_run(node, tick_pub, inbox, mode=mode, n=n, dt_s=setup.control_dt_s,
@@ -229,11 +249,14 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     finally:
         exit_codes = stop_services(agents, m, tracked, say)
         node.close()
-    metrics = None
+    metrics, verdict = None, None
     if out_path.exists() and exit_codes.get("recorder") == 0:  # the recording is readable from here
         from hil.review.series import load_session
+        from hil.review.verdict import of_recording as verdict_of_recording
 
         series, scenario_rec, _, _ = load_session(out_path)
+        verdict = verdict_of_recording(out_path, session, setup.scenario, armed_expected=m.session.arm)
+        failures.extend(f for f in verdict.failures if f not in failures)
         try:
             metrics = metrics_mod.compute(series, scenario_rec, period_of(setup))
         except metrics_mod.NoSamplesError as exc:  # e.g. stopped before the first period: say so, keep the file
@@ -242,7 +265,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
             else:
                 failures.append(f"no metrics: {exc}")
     return RunOutcome(not failures, failures, ticks_done, n, wall_s, ticks_done / wall_s if wall_s else 0.0, out_path,
-                      metrics, events, exit_codes)
+                      metrics, events, exit_codes, verdict=verdict)
 
 
 def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say) -> dict[str, int | None]:
@@ -344,7 +367,7 @@ def cmd_up(args) -> int:
         return 2
     print(f"{args.manifest}: {outcome.ticks_done}/{outcome.ticks_total} ticks in {outcome.wall_s:.2f} s "
           f"({outcome.ticks_per_s:.0f} ticks/s), recorded to {outcome.path}")
-    print_outcome(outcome)
+    print_outcome(outcome, prog="hil up")
     return 0 if outcome.ok else 1
 
 

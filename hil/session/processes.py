@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil.session.heartbeat import heartbeat_of
+from hil.session.scheduling import RT_PRIORITY, default_cpus, rt_flags
 
 # How the services reach each other: "router" (all clients of it), "peer" (plant and controller
 # also linked directly, peer to peer: the lowest-latency path for the loop) or "mesh" (every
@@ -38,7 +39,6 @@ READY_TIMEOUT_S = 30.0  # a service neither ready nor showing progress for this 
 # A clean stop of a loaded 2-core host can take seconds; a hang is still killed. 6 s was overrun twice
 # in CI in the all-peer lockstep layout (the recorder once, the plant once; not reproduced locally).
 STOP_TIMEOUT_S = 10.0
-RT_PRIORITY = 50  # --rt-priority: SCHED_FIFO priority of the control-path services
 
 
 class SessionFailed(RuntimeError):
@@ -78,13 +78,8 @@ def say_line(line: str) -> None:
 
 
 def rt_args(name: str) -> list[str]:
-    """--rt-priority: SCHED_FIFO for the control path, plant and controller on different CPUs; the
-    recorder below them (it cannot delay the loop) but above ordinary jobs, so its 50 ms flushes hold."""
-    if name == "recorder":
-        return ["--rt-priority", str(RT_PRIORITY - 10)]
-    cpus = sorted(os.sched_getaffinity(0))
-    cpu = cpus[0] if name == "controller" else cpus[-1]
-    return ["--rt-priority", str(RT_PRIORITY), "--cpu", str(cpu)]
+    """--rt-priority on this host: hil.session.scheduling's rule with this process's CPUs."""
+    return rt_flags(name, cpus=default_cpus(name, os.sched_getaffinity(0)))
 
 
 def rt_router(pid: int) -> str:

@@ -445,15 +445,15 @@ def wait_for_recorder(node: Node, session: str, ticks_done: int, failures: list[
     failures.append(f"recorder did not see the last tick ({last}) within {RECORDER_TIMEOUT_S} s")
 
 
-def print_outcome(outcome: RunOutcome) -> None:
+def print_outcome(outcome: RunOutcome, prog: str = "hil run") -> None:
     if outcome.metrics is not None:
         print(metrics_mod.format_table(outcome.metrics))
     for source, kind, detail in outcome.events:
         if kind not in ("service_started", "service_stopped", "armed"):
             print(f"event {source} {kind}: {detail}")
     if outcome.verdict is not None:
-        print(f"hil run: {outcome.verdict.summary}")
+        print(f"{prog}: {outcome.verdict.summary}")
     for note in outcome.expected:
-        print(f"hil run: as planned: {note}")
+        print(f"{prog}: as planned: {note}")
     for failure in outcome.failures:
-        print(f"hil run: FAILED: {failure}", file=sys.stderr)
+        print(f"{prog}: FAILED: {failure}", file=sys.stderr)
