@@ -8,6 +8,7 @@ Skipped with the reason when that is not possible (not root, no `ip`).
 from __future__ import annotations
 
 import json
+import os
 import re
 
 import numpy as np
@@ -135,6 +136,11 @@ def test_link_cut_makes_plant_safe_and_only_rearm_resumes(lab):
             f"{silent}; cut at t ~ 1 s, ready again at t = {t_ready}; hil.sync loss: {loss}")
     assert not [e.detail for e in rec.stream("hil/linkcut/events")
                 if e.kind == "recording_loss" and cut_window[0] <= e.header.t <= cut_window[1]]
+    # Scheduled as hil run schedules a real-time session (the manifest's default), each on its own host.
+    scheduling = {e.source: e.detail for e in rec.stream("hil/linkcut/events") if "real-time scheduling:" in e.detail}
+    assert set(scheduling) == {"recorder", "controller", "platform", "plant"}, scheduling
+    if os.geteuid() == 0:  # the tests' hosts allow it (CI runs as root)
+        assert "SCHED_FIFO 50" in scheduling["plant"] and "SCHED_FIFO 40" in scheduling["recorder"], scheduling
     t = np.asarray(states["header.t"])
     arm_state = np.asarray(list(states["arm_state"]))
     u = np.abs(np.asarray(states["u_applied"])).sum(axis=1)
