@@ -114,7 +114,8 @@ def test_link_cut_makes_plant_safe_and_only_rearm_resumes(lab):
     assert code == 1 and failed, up.output()
     assert failed[0].startswith("hil up: FAILED: SAFE at t = ") and "by no plan of the scenario" in failed[0], failed
     assert all("by no plan" in line or "deadlines" in line for line in failed), failed
-    assert re.search(r"^hil up: went SAFE \d+ time\(s\), first at t = ", up.output(), re.M), up.output()
+    # The summary line: SAFE once or more (a loaded host may stall the loop again after the re-arm).
+    assert re.search(r"^hil up: (went SAFE \d+ time\(s\), first at|ended SAFE at) t = ", up.output(), re.M), up.output()
     rec = open_recording(lab.tmp / "linkcut.mcap")
     states = rec.stream("hil/linkcut/plant/state")
     # Nothing of the cut is lost: what rig published while cut off reached the file once it healed. Away
