@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import sim_speed, zenoh_floor
+from benchmarks import reader_speed, sim_speed, zenoh_floor
 
 
 def main() -> int:
@@ -14,6 +14,8 @@ def main() -> int:
     subprocess.run([sys.executable, "-m", "benchmarks.recorder_throughput", "--runs", "5"], check=True)
     print()
     zenoh_floor.main(["--runs", "3"])
+    print()
+    reader_speed.main(["--runs", "5"])
     return 0
 
 

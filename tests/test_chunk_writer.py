@@ -50,7 +50,7 @@ def play(writer, ops, *, finish: bool = True) -> list[tuple[int, int, int, int, 
 def both(ops, chunk_size: int, compression: str) -> tuple[bytes, bytes, list]:
     ours, theirs = io.BytesIO(), io.BytesIO()
     written = play(ChunkWriter(ours, chunk_size=chunk_size, compression=compression), ops)
-    play(Writer(theirs, chunk_size=chunk_size, compression=MCAP_COMPRESSION[compression]), ops)
+    play(Writer(theirs, chunk_size=chunk_size, compression=MCAP_COMPRESSION[compression], enable_data_crcs=True), ops)
     return ours.getvalue(), theirs.getvalue(), written
 
 

@@ -521,19 +521,18 @@ def test_reader_uses_the_recorded_schema_when_it_differs(tmp_path):
     np.testing.assert_allclose(stream["u_old"], [[0.1, 0.2, 0.3]])
 
 
-def test_reader_is_fast_enough_for_100k_messages(tmp_path):
-    """Not a benchmark; a guard against a 10x regression (about 0.3-1 s here)."""
+def test_a_100k_message_stream_reads_back_whole(tmp_path):
+    """Many chunks, every one verified on opening (its speed: benchmarks.sim_speed's metrics row)."""
     path = tmp_path / "big.mcap"
     payload = plant_state(1).SerializeToString()
     with McapRecorder(path) as recorder:
         recorder.add_channel(STATE_TOPIC, PlantState)
         for i in range(100_000):
             recorder.write(STATE_TOPIC, payload, T0_NS + i, T0_NS + i, i)
-    import time
-    start = time.perf_counter()
-    state = open_recording(path).stream(STATE_TOPIC)
-    assert state["q"].shape == (100_000, 4)
-    assert time.perf_counter() - start < 5.0
+    rec = open_recording(path)
+    state = rec.stream(STATE_TOPIC)
+    assert state["q"].shape == (100_000, 4) and list(state["sequence"][:3]) == [0, 1, 2]
+    assert rec.integrity.ok and rec.integrity.data_crc == "verified" and rec.integrity.summary_verified
 
 
 from hypothesis import given, settings, strategies as st  # noqa: E402

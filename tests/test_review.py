@@ -211,6 +211,48 @@ def test_truncated_recording_is_reviewed_as_far_as_it_reads(recordings, truncate
     assert (tmp_path / "fig11_heave_tracking.png").exists() and (tmp_path / "paper-c-torn.rrd").exists()
 
 
+@pytest.fixture(scope="module")
+def damaged(recordings, tmp_path_factory) -> tuple[Path, int]:
+    """paper-c with bytes flipped inside one chunk in the middle of the session: (file, that chunk's offset)."""
+    from hil.recording.integrity import verify
+
+    data = bytearray(recordings["paper-c"].read_bytes())
+    chunks = verify(bytes(data)).chunks
+    middle = chunks[len(chunks) // 2]
+    for k in (40, 41, 97):
+        data[middle.offset + middle.length - k] ^= 0x5A
+    path = tmp_path_factory.mktemp("damaged") / "paper-c-damaged.mcap"
+    path.write_bytes(bytes(data))
+    return path, middle.offset
+
+
+def test_a_damaged_recording_is_refused_unless_allowed_and_then_every_loss_is_stated(recordings, damaged, tmp_path,
+                                                                                     capsys):
+    path, _ = damaged
+    assert cli.main(["review", str(path), "--out-dir", str(tmp_path / "no"), "--quiet"]) == cli.DAMAGED_EXIT
+    err = capsys.readouterr().err
+    first = err.splitlines()[0]
+    assert first.startswith("hil review: WARNING: ") and "damaged recording" in first, err
+    assert "chunk CRC mismatch" in err and "--allow-damaged" in err
+    assert not (tmp_path / "no").exists()  # nothing written from a damaged file without consent
+    assert cli.main(["metrics", str(path)]) == cli.DAMAGED_EXIT
+    capsys.readouterr()
+
+    assert cli.main(["review", str(path), "--out-dir", str(tmp_path), "--quiet", "--allow-damaged"]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("WARNING: ") and "messages lost between t = " in err, err
+    document = json.loads((tmp_path / "metrics.json").read_text())["files"][0]
+    assert document["damaged"] is True and document["losses"]
+    full, hurt = open_session(recordings["paper-c"]), open_session(path)
+    lost = {d["topic"]: d for d in document["losses"]}
+    for topic, loss in lost.items():  # every stated count is exactly what is missing from that stream
+        assert len(full.recording.stream(topic)) - len(hurt.recording.stream(topic)) == loss["messages"], topic
+        assert 0 < loss["from_s"] <= loss["to_s"] < 11.0
+    state = hurt.recording.stream("hil/local/plant/state")
+    assert set(state["header.seq"]) < set(full.recording.stream("hil/local/plant/state")["header.seq"])
+    assert hurt.damage_intervals() and (tmp_path / "fig11_heave_tracking.png").exists()
+
+
 # -- the HTML page -------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def html_review(recordings, truncated, tmp_path_factory):

@@ -14,6 +14,9 @@ class UserError(Exception):
     """A problem with what the user asked for: printed as one line, exit status 2."""
 
 
+DAMAGED_EXIT = 3  # hil review / hil metrics of a damaged recording without --allow-damaged
+
+
 def _known_errors() -> tuple[type[BaseException], ...]:
     from hil.recording.recover import NotAnMcapFile
     from hil.recording.session_file import RecordingError
@@ -59,6 +62,13 @@ def cmd_metrics(args) -> int:
 
     for path in args.files:
         series, scenario, config, rec = load_session(path)
+        if rec.damaged:
+            lines = "\n".join(f"  {line}" for line in rec.damage_lines())
+            print(f"hil metrics: WARNING: {path}: damaged recording, nothing damaged was read:\n{lines}",
+                  file=sys.stderr)
+            if not args.allow_damaged:
+                print(f"hil metrics: {path}: no metrics of a damaged recording without --allow-damaged", file=sys.stderr)
+                return DAMAGED_EXIT
         payload = config["rig"]["payload"]
         period = metrics_mod.pendulum_period_s(payload["com_distance_m"],
                                                payload["mass_kg"] * config["plant_truth"]["payload_mass_scale"],
@@ -72,9 +82,14 @@ def cmd_metrics(args) -> int:
 
 def cmd_review(args) -> int:
     from hil.review import metrics as metrics_mod
-    from hil.review.report import open_viewer, review
+    from hil.review.report import DamagedRecordingError, open_viewer, review
 
-    result = review(args.files, args.out_dir, html=args.html, progress=not args.quiet and sys.stderr.isatty())
+    try:
+        result = review(args.files, args.out_dir, html=args.html, progress=not args.quiet and sys.stderr.isatty(),
+                        allow_damaged=args.allow_damaged)
+    except DamagedRecordingError as exc:
+        print(f"hil review: {exc}", file=sys.stderr)
+        return DAMAGED_EXIT
     for note in result.notes:
         print(note, file=sys.stderr)
     for s in result.sessions:
@@ -92,8 +107,11 @@ def cmd_recover(args) -> int:
     from hil.recording.recover import recover
 
     result = recover(args.file, args.out)
+    damaged = result.dropped_bytes - result.torn_bytes
     print(f"recovered {result.messages} messages on {result.channels} channels into {result.path_out} "
-          f"({result.dropped_bytes} torn bytes dropped)")
+          f"({result.torn_bytes} torn bytes and {damaged} damaged bytes dropped)")
+    for line in result.dropped:
+        print(f"hil recover: dropped {line}", file=sys.stderr)
     return 0
 
 
@@ -251,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("metrics", help="print the metrics of recordings")
     p.add_argument("files", nargs="+")
+    p.add_argument("--allow-damaged", action="store_true",
+                   help=f"metrics of what verified in a damaged recording (else: exit {DAMAGED_EXIT})")
     p.set_defaults(func=cmd_metrics)
 
     p = sub.add_parser("review", help="metrics, paper-style figures, rerun .rrd (and --html) for recordings")
@@ -259,6 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", action="store_true", help="also write review.html (self-contained)")
     p.add_argument("--open", action="store_true", help="open the .rrd files in the rerun viewer (needs a display)")
     p.add_argument("--quiet", action="store_true", help="no progress bars (shown only when stderr is a terminal)")
+    p.add_argument("--allow-damaged", action="store_true",
+                   help=f"review what verified of a damaged recording, every loss stated (else: exit {DAMAGED_EXIT}, "
+                        "nothing written)")
     p.set_defaults(func=cmd_review)
 
     p = sub.add_parser("recover", help="rewrite a torn MCAP (e.g. after kill -9) as a complete file")

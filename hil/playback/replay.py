@@ -77,7 +77,12 @@ def _open(path: Path | str) -> Recording:
     with open(path, "rb") as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise ReplayError(f"{path}: not an MCAP file (its first bytes are not the MCAP magic)")
-    return open_recording(path)
+    rec = open_recording(path)
+    if rec.damaged:  # replayed as far as it verifies: said first, never silently
+        lines = "; ".join(rec.damage_lines())
+        print(f"hil replay: WARNING: {path}: damaged recording, only what verified is replayed: {lines}",
+              file=sys.stderr)
+    return rec
 
 
 # -- republish -------------------------------------------------------------------------------

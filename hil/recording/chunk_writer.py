@@ -8,10 +8,11 @@ the open chunk (a bytearray) and indexed in a per-channel ``array('Q')``; everyt
 the footer) is serialised with mcap's own record classes, so the layout is the library's and
 files read back with the independent reader, indexed or streamed.
 
-Same file shape as mcap's Writer with its defaults (byte for byte, tests/test_chunk_writer.py):
-chunked, every index, schemas and channels written into the chunk they first appear in (a torn
-file still has them before its messages) and repeated in the summary, statistics, summary
-offsets, CRCs on chunks and the summary, no data-section CRC. One difference: a metadata or
+Same file shape as mcap's Writer with its defaults and data CRCs on (byte for byte,
+tests/test_chunk_writer.py): chunked, every index, schemas and channels written into the chunk they
+first appear in (a torn file still has them before its messages) and repeated in the summary,
+statistics, summary offsets, CRCs on chunks, on the summary and on the whole data section (the one
+check that covers metadata and indexes, which have no CRC of their own). One difference: a metadata or
 attachment record closes the open chunk first, so the file holds records in the order they were
 added (mcap's Writer puts them before the chunk still open).
 """
@@ -85,6 +86,8 @@ class ChunkWriter:
         self._end_ns = 0
         self._chunk_count = 0
         self._position = 0  # bytes written to the stream (no tell(): the stream may be a pipe)
+        self._data_crc = 0  # CRC-32 of the data section so far (written in the data end)
+        self._in_data_section = True
 
     # -- setup ------------------------------------------------------------------------------
     def start(self, profile: str = "", library: str = "heave-hil") -> None:
@@ -150,7 +153,9 @@ class ChunkWriter:
     def finish(self) -> None:
         """Close the last chunk; write the data end, the summary and the footer."""
         self._close_chunk()
-        DataEnd(data_section_crc=0).write(self._records)
+        data_crc = self._data_crc
+        self._in_data_section = False
+        DataEnd(data_section_crc=data_crc).write(self._records)
         self._write_records()
         summary_start = self._position
         summary = RecordBuilder()
@@ -255,5 +260,19 @@ class ChunkWriter:
         self._write(self._records.end())
 
     def _write(self, data: bytes) -> None:
-        self._stream.write(data)
+        """All of `data` to the stream (an unbuffered one may take it in parts); position and CRC move
+        only once it is all out, so after an OSError they still say where the file's last whole record ends."""
+        view = memoryview(data)
+        while view:
+            n = self._stream.write(view)
+            if n is None:  # a non-blocking raw stream that took nothing: not ours to wait on
+                raise BlockingIOError("the stream took no bytes")
+            view = view[n:]
+        if self._in_data_section:
+            self._data_crc = zlib.crc32(data, self._data_crc)
         self._position += len(data)
+
+    @property
+    def position(self) -> int:
+        """Bytes written so far: the end of the last whole record."""
+        return self._position

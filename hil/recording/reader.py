@@ -1,17 +1,19 @@
-"""Read a recording back as named numpy columns, with the independent ``mcap`` package.
+"""Read a recording back as named numpy columns, checking everything the file lets us check.
 
-The summary, metadata and attachments come from ``mcap.reader.make_reader``; a torn
-file's records from ``mcap``'s ``StreamReader`` over a stream cut at its last complete
-record (the ``NonSeekingReader`` approach). Message payloads are decoded with our
-generated classes when the recorded schema is ours, else with a class built from the
-recorded FileDescriptorSet (``mcap_protobuf``'s DecoderFactory).
+Opening walks the file once through hil.recording.integrity: every chunk's CRC, decompression,
+record framing and opcodes, the summary's CRC, the data-end CRC. Only what verifies is read; a
+damaged chunk is skipped, never passed on, and what it held is stated per stream in ``losses``.
+Schema, channel, metadata and attachment records are parsed with the ``mcap`` package's record
+classes. Message payloads are decoded with our generated classes when the recorded schema is ours,
+else with a class built from the recorded FileDescriptorSet (``mcap_protobuf``'s DecoderFactory).
 
     rec = open_recording("session.mcap")
     state = rec.stream("hil/demo/plant/state")
     t, q, heave = state["header.t"], state["q"], state["heave"]   # (n,), (n, 4), (n,)
 
 A file torn by ``kill -9`` (no summary) is read up to its last complete record and
-``Recording.truncated`` is True; ``hil.recording.recover`` rewrites it as a complete file.
+``Recording.truncated`` is True; ``hil.recording.recover`` rewrites it as a complete file, and a
+damaged one with every intact chunk's messages (``Recording.damaged``, ``damage_lines()``).
 Messages of a stream are in log-time order (stable, so file order breaks ties).
 """
 
@@ -20,27 +22,23 @@ from __future__ import annotations
 import dataclasses
 import io
 import itertools
+import mmap
 import os
 import struct
 from operator import attrgetter
 from typing import Any, Iterator
 
-import lz4.frame
 import numpy as np
-import zstandard
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile, UnsupportedCompressionError
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Metadata, Schema
-from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
+from mcap.records import Attachment, Channel, Metadata, Schema
 from mcap_protobuf.decoder import DecoderFactory
 
 from hil.messages import UnknownMessageType, file_descriptor_set, message_class_by_name
-from hil.recording._scan import MCAP_MAGIC, READ_ERRORS, Framing, is_complete, open_bounded
+from hil.recording.integrity import MAGIC as MCAP_MAGIC
+from hil.recording.integrity import ChunkSpan, Integrity, chunk_records, verify
 
 _MAX_NESTING = 4  # flatten nested messages this deep ("a.b.c.d"); deeper stays objects
 
@@ -152,8 +150,24 @@ class Stream:
         return f"Stream({self.topic!r}, {self.schema_name}, {len(self)} messages)"
 
 
+@dataclasses.dataclass(frozen=True)
+class StreamLoss:
+    """Messages of one stream (or of streams unknown) that a damaged part of the file held: not read."""
+
+    topic: str | None  # None: the damaged range's streams are not known
+    count: int | None  # None: not known
+    first_log_ns: int | None  # their log times, where known
+    last_log_ns: int | None
+    reason: str
+
+
 class Recording:
-    """An MCAP recording opened for review (see :func:`open_recording`)."""
+    """An MCAP recording opened for review (see :func:`open_recording`).
+
+    Opening verifies the whole file (hil.recording.integrity): only chunks that verify are read, and
+    what the others held is in ``losses`` (per stream, with counts and log-time ranges where the file
+    still says them) and ``integrity``; ``damaged`` is True when anything but a torn tail was found.
+    """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = os.fspath(path)
@@ -163,14 +177,18 @@ class Recording:
         self._schemas: dict[int, Schema] = {}
         self._mcap_channels: dict[int, Channel] = {}
         self._streams: dict[str, Stream] = {}
-        self.framing: Framing | None = None  # set for a truncated file
-        self.read_error = ""  # why reading stopped early, if it did
         with open(self.path, "rb") as stream:
-            self.truncated = not is_complete(stream)
-            if not self.truncated:
-                self._load_indexed(stream)
-        if self.truncated:
-            self._load_torn()
+            size = os.fstat(stream.fileno()).st_size
+            self._data = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) if size else b""
+        self.integrity: Integrity = verify(self._data)
+        self.truncated = self.integrity.torn or not self.integrity.chunks and size < len(MCAP_MAGIC) * 2
+        self._sources = sorted([(c.offset, c) for c in self.integrity.chunks]
+                               + [(r.offset, r) for r in self.integrity.records if r.opcode == Opcode.MESSAGE],
+                               key=lambda item: item[0])
+        self._load()
+        self.losses: list[StreamLoss] = self._losses()
+        torn = [d.reason for d in self.integrity.damage if d.reason.startswith("torn")]
+        self.read_error = "; ".join(torn + [line for line in self.integrity.problems() if "torn" not in line])
 
     # -- public ---------------------------------------------------------------------------
     @property
@@ -181,6 +199,33 @@ class Recording:
     @property
     def message_count(self) -> int:
         return sum(channel.message_count for channel in self.channels.values())
+
+    @property
+    def damaged(self) -> bool:
+        """Something other than a torn tail did not verify (its messages were not read)."""
+        return any(not d.reason.startswith("torn") for d in self.integrity.damage) or (
+            self.integrity.data_crc == "mismatch" or self.integrity.summary.startswith("damaged")
+            or any(loss.reason.startswith("definition") for loss in self.losses))
+
+    def damage_lines(self, t_of_log_ns=None) -> list[str]:
+        """One line per stream loss (t_of_log_ns: log ns -> session s, for times in session time)."""
+        def when(loss: StreamLoss) -> str:
+            if loss.first_log_ns is None:
+                return ""
+            a, b = loss.first_log_ns, loss.last_log_ns if loss.last_log_ns is not None else loss.first_log_ns
+            if t_of_log_ns is not None:
+                return f" between t = {t_of_log_ns(a):.3f} s and t = {t_of_log_ns(b):.3f} s"
+            return f" between log time {a} and {b} ns"
+
+        lines = []
+        for loss in self.losses:
+            what = f"{loss.count} messages" if loss.count is not None else "messages (how many is not known)"
+            lines.append(f"{loss.topic or 'unknown streams'}: {what} lost{when(loss)}: {loss.reason}")
+        if self.integrity.summary.startswith("damaged"):
+            lines.append(f"the summary is {self.integrity.summary}")
+        if self.integrity.data_crc == "mismatch":
+            lines.append(self.integrity.data_crc_line())
+        return lines
 
     def stream(self, topic: str) -> Stream:
         """All messages of ``topic`` decoded, as columns (cached)."""
@@ -223,79 +268,90 @@ class Recording:
 
     def raw_messages(self, topics: list[str] | None = None) -> Iterator[RawMessage]:
         """Every message of ``topics`` (None: all) undecoded, in file order (the recorder's
-        arrival order), up to the last complete record: what a replay republishes."""
+        arrival order), from the verified chunks only: what a replay republishes."""
         wanted = {cid for cid, info in self.channels.items() if topics is None or info.topic in topics}
         for channel_id, sequence, log_time, publish_time, data in self._iter_raw(wanted):
             yield RawMessage(self.channels[channel_id].topic, sequence, log_time, publish_time, bytes(data))
 
     def __repr__(self) -> str:
         state = "truncated" if self.truncated else "complete"
+        state += ", damaged" if self.damaged else ""
         return f"Recording({self.path!r}, {state}, {len(self.channels)} channels, {self.message_count} messages)"
 
     # -- loading ----------------------------------------------------------------------------
-    def _load_indexed(self, stream: Any) -> None:
-        reader = make_reader(stream)
-        summary = reader.get_summary()
-        if summary is None:  # a complete file written without a summary: scan it once
-            self._load_by_scan(stream)
-            return
-        counts = summary.statistics.channel_message_counts if summary.statistics else None
-        if counts is None:
-            counts = {}
-            for _, channel, _ in reader.iter_messages(log_time_order=False):
-                counts[channel.id] = counts.get(channel.id, 0) + 1
-        self._schemas = dict(summary.schemas)
-        for channel in summary.channels.values():
-            self._add_channel(channel, counts.get(channel.id, 0))
-        for record in reader.iter_metadata():
-            self.metadata[record.name] = dict(record.metadata)
-        for record in reader.iter_attachments():
-            self._add_attachment(record)
-
-    def _load_torn(self) -> None:
-        bounded, self.framing = open_bounded(self.path)
-        with bounded:
-            if not self.framing.valid_magic:
-                self.read_error = "no MCAP magic at the start of the file"
-                return
-            self._load_by_scan(bounded)
-
-    def _load_by_scan(self, stream: Any) -> None:
-        if stream.seekable():
-            stream.seek(0)
-        counts: dict[int, int] = {}
+    def _load(self) -> None:
+        """Schemas, channels, metadata and attachments from what verified; counts from the chunks."""
+        definitions = [(op, body) for c in self.integrity.chunks for op, body in c.definitions]
+        definitions += [(r.opcode, r.body) for r in self.integrity.records]
+        definitions += self._summary_definitions()
         channels: list[Channel] = []
-        in_chunk: list[Schema | Channel] = []
-
-        def take(record: Any) -> None:
-            if isinstance(record, Schema):
-                self._schemas[record.id] = record
-            elif isinstance(record, Channel) and record.id not in self._mcap_channels:
-                self._mcap_channels[record.id] = record
-                channels.append(record)
-
-        try:
-            for record in StreamReader(stream, emit_chunks=True).records:
-                if isinstance(record, Chunk):
-                    for message in _chunk_messages(record, None, in_chunk):
-                        counts[message[0]] = counts.get(message[0], 0) + 1
-                    for chunk_record in in_chunk:
-                        take(chunk_record)
-                    in_chunk.clear()
-                elif isinstance(record, McapMessage):
-                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-                elif isinstance(record, (Schema, Channel)):
-                    take(record)
-                elif isinstance(record, Metadata):
-                    self.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, Attachment):
-                    self._add_attachment(record)
-        except EndOfFile:
-            pass  # the bounded stream ends at the last complete record
-        except READ_ERRORS as exc:
-            self.read_error = f"{type(exc).__name__}: {exc}"
-        for channel in channels:
+        for opcode, body in definitions:
+            record_stream = ReadDataStream(io.BytesIO(body))
+            if opcode == Opcode.SCHEMA:
+                record = Schema.read(record_stream)
+                self._schemas.setdefault(record.id, record)
+            elif opcode == Opcode.CHANNEL:
+                record = Channel.read(record_stream)
+                if record.id not in self._mcap_channels:
+                    self._mcap_channels[record.id] = record
+                    channels.append(record)
+            elif opcode == Opcode.METADATA:
+                record = Metadata.read(record_stream)
+                self.metadata[record.name] = dict(record.metadata)
+            elif opcode == Opcode.ATTACHMENT:
+                self._add_attachment(Attachment.read(record_stream))
+        counts: dict[int, int] = {}
+        for chunk in self.integrity.chunks:
+            for cid, n in chunk.channel_counts.items():
+                counts[cid] = counts.get(cid, 0) + n
+        for r in self.integrity.records:
+            if r.opcode == Opcode.MESSAGE:
+                cid = struct.unpack_from("<H", r.body, 0)[0]
+                counts[cid] = counts.get(cid, 0) + 1
+        self._read_counts = counts
+        for channel in sorted(channels, key=lambda c: c.id):
             self._add_channel(channel, counts.get(channel.id, 0))
+
+    def _summary_definitions(self) -> list[tuple[int, bytes]]:
+        """The summary's schema and channel records, where its CRC verified (they repeat the chunks')."""
+        if self.integrity.summary_at is None:
+            return []
+        out, pos, end = [], self.integrity.summary_at, len(self._data) - len(MCAP_MAGIC) - 29  # up to the footer
+        while pos + 9 <= end:
+            opcode, length = _RECORD_PREFIX.unpack_from(self._data, pos)
+            if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                out.append((opcode, bytes(self._data[pos + 9: pos + 9 + length])))
+            pos += 9 + length
+        return out
+
+    def _losses(self) -> list[StreamLoss]:
+        topic_of = {cid: info.topic for cid, info in self.channels.items()}
+        out: list[StreamLoss] = []
+        for d in self.integrity.damage:
+            if d.lost:
+                for lost in d.lost:
+                    out.append(StreamLoss(topic_of.get(lost.channel_id, f"channel {lost.channel_id}"), lost.count,
+                                          lost.first_ns, lost.last_ns, d.reason))
+            elif not d.intact:  # (an intact chunk dropped as not this file's loses nothing of it)
+                out.append(StreamLoss(None, None, d.start_ns, d.end_ns, d.reason))
+        counts = self.integrity.summary_channel_counts
+        if counts is not None:  # the verified statistics say exactly how many of each channel are missing
+            stated: dict[str, int | None] = {}
+            for loss in out:
+                if loss.topic is not None:
+                    stated[loss.topic] = None if loss.count is None or stated.get(loss.topic, 0) is None else (
+                        stated.get(loss.topic, 0) + loss.count)
+            for cid, total in sorted(counts.items()):
+                missing = total - self._read_counts.get(cid, 0)
+                topic = topic_of.get(cid, f"channel {cid}")
+                if missing > 0 and stated.get(topic) != missing:
+                    out.append(StreamLoss(topic, missing, None, None,
+                                          "missing by the file's statistics (in ranges stated above where known)"))
+        for cid, n in sorted(self._read_counts.items()):
+            if cid not in self.channels:  # its definition was in a damaged chunk: unreadable
+                out.append(StreamLoss(f"channel {cid}", n, None, None,
+                                      "definition lost with a damaged chunk: its messages cannot be decoded"))
+        return out
 
     def _add_channel(self, channel: Channel, count: int) -> None:
         schema = self._schemas.get(channel.schema_id)
@@ -316,23 +372,17 @@ class Recording:
         ))
 
     def _iter_raw(self, channel_ids: set[int]) -> Iterator[tuple[int, int, int, int, bytes]]:
-        """(channel_id, sequence, log_time, publish_time, data) of those channels, in file
-        order, up to the last complete record. Chunk records are parsed by mcap; their
-        contents are split here with struct (mcap's per-field reads cost ~7 us a message)."""
-        with open(self.path, "rb") as stream:
-            end = self.framing.readable_end if self.framing else None
-            try:
-                for opcode, body in _top_level_records(stream, end, (Opcode.CHUNK, Opcode.MESSAGE)):
-                    record_stream = ReadDataStream(io.BytesIO(body))
-                    if opcode == Opcode.CHUNK:
-                        yield from _chunk_messages(Chunk.read(record_stream), channel_ids)
-                    else:
-                        record = McapMessage.read(record_stream, len(body))
-                        if record.channel_id in channel_ids:
-                            yield (record.channel_id, record.sequence, record.log_time,
-                                   record.publish_time, record.data)
-            except READ_ERRORS as exc:
-                self.read_error = f"{type(exc).__name__}: {exc}"
+        """(channel_id, sequence, log_time, publish_time, data) of those channels, in file order,
+        from the chunks (and unchunked messages) that verified on opening; each chunk's CRC is
+        checked again as it is decompressed. Contents are split here with struct (mcap's
+        per-field reads cost ~7 us a message)."""
+        for _, source in self._sources:
+            if isinstance(source, ChunkSpan):
+                yield from _chunk_messages(chunk_records(self._data, source.offset, source.length), channel_ids)
+            else:
+                channel_id, sequence, log_time, publish_time = _MESSAGE_FIXED.unpack_from(source.body, 0)
+                if channel_id in channel_ids:
+                    yield channel_id, sequence, log_time, publish_time, source.body[22:]
 
     def _message_class(self, channel_id: int) -> type[Message]:
         """Our generated class if the recorded schema is ours, else one built from it."""
@@ -369,41 +419,8 @@ _RECORD_PREFIX = struct.Struct("<BQ")
 _MESSAGE_FIXED = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
 
 
-def _top_level_records(
-    stream: Any, end: int | None, wanted: tuple[int, ...]
-) -> Iterator[tuple[int, bytes]]:
-    """(opcode, body) of the top-level records with an opcode in ``wanted``, up to ``end``
-    (None: the Footer); others are skipped by seeking, never parsed."""
-    if end is None:
-        stream.seek(0, io.SEEK_END)
-        end = stream.tell()
-    stream.seek(len(MCAP_MAGIC))
-    position = len(MCAP_MAGIC)
-    while position + 9 <= end:
-        opcode, length = _RECORD_PREFIX.unpack(stream.read(9))
-        body_end = position + 9 + length
-        if body_end > end or opcode == Opcode.FOOTER:
-            return
-        if opcode in wanted:
-            yield opcode, stream.read(length)
-        else:
-            stream.seek(body_end)
-        position = body_end
-
-
-def _chunk_messages(
-    chunk: Chunk, channel_ids: set[int] | None, others: list[Schema | Channel] | None = None,
-) -> Iterator[tuple[int, int, int, int, bytes]]:
-    """Messages of ``channel_ids`` (None: all) in a chunk; its Schema and Channel records
-    are parsed by mcap and appended to ``others`` when that is given."""
-    if chunk.compression == "zstd":
-        data = zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise UnsupportedCompressionError(chunk.compression)
+def _chunk_messages(data: bytes, channel_ids: set[int] | None) -> Iterator[tuple[int, int, int, int, bytes]]:
+    """Messages of ``channel_ids`` (None: all) in a chunk's verified uncompressed records."""
     unpack_prefix = _RECORD_PREFIX.unpack_from
     unpack_message = _MESSAGE_FIXED.unpack_from
     position, size = 0, len(data)
@@ -415,9 +432,6 @@ def _chunk_messages(
             channel_id, sequence, log_time, publish_time = unpack_message(data, body)
             if channel_ids is None or channel_id in channel_ids:
                 yield channel_id, sequence, log_time, publish_time, data[body + 22 : position]
-        elif others is not None and opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-            record_stream = ReadDataStream(io.BytesIO(data[body:position]))
-            others.append(Schema.read(record_stream) if opcode == Opcode.SCHEMA else Channel.read(record_stream))
 
 
 def _field_table(descriptor: Descriptor, prefix: str = "", depth: int = 0) -> dict[str, _Field]:

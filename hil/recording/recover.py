@@ -1,24 +1,29 @@
-"""Rewrite an MCAP file torn by ``kill -9`` as a complete one (index and summary).
+"""Rewrite a torn or damaged MCAP file as a complete one that holds every message that verifies.
 
-Keeps the header's profile, every schema, channel, metadata and attachment record, and
-every message up to the last complete record, in file order with its log time, publish
-time and sequence. Payload bytes are copied verbatim. The input is never modified.
+Reads through hil.recording.reader (so through hil.recording.integrity): the messages of every
+intact chunk, and of a torn tail as far as whole chunks verify, in file order with their log time,
+publish time and sequence; the header's profile; every schema, channel, metadata and attachment
+record that checked out. Nothing that failed a check is copied, so no bytes that could not be
+verified get fresh CRCs. What was dropped, and why, is in the output's "hil.recover" metadata record
+(and in RecoverResult.dropped). Payload bytes are copied verbatim; the input is never modified.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
+import json
 import os
 
-from mcap.exceptions import EndOfFile
-from mcap.records import Attachment, Channel, Header, Metadata, Schema
-from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Header
 
-from hil.recording._scan import READ_ERRORS, open_bounded
+from hil.recording.chunk_writer import ChunkWriter
+from hil.recording.reader import open_recording
 
 RECOVERED_SUFFIX = ".recovered.mcap"
+METADATA_NAME = "hil.recover"
 
 
 class NotAnMcapFile(ValueError):
@@ -34,13 +39,15 @@ class RecoverResult:
     metadata: int
     attachments: int
     input_bytes: int       # size of the input file
-    readable_bytes: int    # bytes up to the last complete record
-    was_complete: bool     # the input already had its footer
-    read_error: str        # why reading stopped before the readable end, if it did
+    readable_bytes: int    # bytes that verified or were framed (the input less the dropped ranges)
+    was_complete: bool     # the input had its footer
+    read_error: str        # why reading stopped early or what did not verify, if anything
+    dropped: tuple[str, ...] = ()  # one line per range or stream loss dropped, with why
+    torn_bytes: int = 0    # of the dropped bytes, those of a torn tail
 
     @property
     def dropped_bytes(self) -> int:
-        """The torn tail: bytes after the last complete record."""
+        """Bytes of the input not carried over: a torn tail and every damaged range."""
         return self.input_bytes - self.readable_bytes
 
 
@@ -52,74 +59,55 @@ def default_output_path(path_in: str | os.PathLike[str]) -> str:
 
 
 def recover(path_in: str | os.PathLike[str], path_out: str | os.PathLike[str] | None = None) -> RecoverResult:
-    """Copy every readable record of ``path_in`` into a complete MCAP at ``path_out``
-    (default ``<name>.recovered.mcap`` beside it). Returns what was kept."""
+    """Copy every record of ``path_in`` that verifies into a complete MCAP at ``path_out`` (default
+    ``<name>.recovered.mcap`` beside it). Returns what was kept and what was dropped."""
     path_out = default_output_path(path_in) if path_out is None else os.fspath(path_out)
     if os.path.abspath(path_out) == os.path.abspath(os.fspath(path_in)):
         raise ValueError(f"recover writes a new file; path_out equals path_in ({path_out})")
-    bounded, framing = open_bounded(path_in)
-    if not framing.valid_magic:
-        bounded.close()
+    rec = open_recording(path_in)
+    integrity = rec.integrity
+    if integrity.damage and integrity.damage[0].offset == 0 and integrity.damage[0].reason.startswith("no MCAP magic"):
         raise NotAnMcapFile(f"{os.fspath(path_in)} does not start with the MCAP magic")
-    schema_ids: dict[int, int] = {}   # id in the input -> id in the output
-    channel_ids: dict[int, int] = {}
-    counts = dict(messages=0, schemas=0, channels=0, metadata=0, attachments=0)
-    read_error = ""
+    header = next((Header.read(ReadDataStream(io.BytesIO(r.body))) for r in integrity.records
+                   if r.opcode == Opcode.HEADER), None)
+    dropped = [f"bytes {d.offset}..{d.offset + d.length}: {d.reason}" for d in integrity.damage]
+    dropped += rec.damage_lines()
     temporary = path_out + ".partial"
-    with bounded, open(temporary, "wb") as out:
-        writer = Writer(out, compression=CompressionType.ZSTD)
-        started = False
-        try:
-            for record in StreamReader(bounded).records:
-                if isinstance(record, Header):
-                    writer.start(profile=record.profile, library=record.library or "heave-hil recover")
-                    started = True
-                    continue
-                if not started:
-                    writer.start(library="heave-hil recover")
-                    started = True
-                if isinstance(record, McapMessage):
-                    channel_id = channel_ids.get(record.channel_id)
-                    if channel_id is None:
-                        continue  # a message whose channel record was lost: unreadable anyway
-                    writer.add_message(channel_id=channel_id, log_time=record.log_time, data=record.data,
-                                       publish_time=record.publish_time, sequence=record.sequence)
-                    counts["messages"] += 1
-                elif isinstance(record, Schema):
-                    if record.id not in schema_ids:
-                        schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
-                        counts["schemas"] += 1
-                elif isinstance(record, Channel):
-                    if record.id not in channel_ids:
-                        channel_ids[record.id] = writer.register_channel(
-                            topic=record.topic,
-                            message_encoding=record.message_encoding,
-                            schema_id=schema_ids.get(record.schema_id, 0),
-                            metadata=dict(record.metadata),
-                        )
-                        counts["channels"] += 1
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-                    counts["metadata"] += 1
-                elif isinstance(record, Attachment):
-                    writer.add_attachment(record.create_time, record.log_time, record.name,
-                                          record.media_type, record.data)
-                    counts["attachments"] += 1
-        except EndOfFile:
-            pass  # the bounded stream ends at the last complete record
-        except READ_ERRORS as exc:
-            read_error = f"{type(exc).__name__}: {exc}"
-        if not started:
-            writer.start(library="heave-hil recover")
+    counts = dict(messages=0, schemas=0, channels=0, metadata=0, attachments=0)
+    with open(temporary, "wb") as out:
+        writer = ChunkWriter(out)
+        writer.start(profile=header.profile if header else "", library=(header.library if header else "")
+                     or "heave-hil recover")
+        schema_ids = {}
+        for sid, schema in sorted(rec._schemas.items()):
+            schema_ids[sid] = writer.register_schema(schema.name, schema.encoding, schema.data)
+        counts["schemas"] = len(schema_ids)
+        channel_ids = {}
+        for cid in sorted(rec.channels):
+            channel = rec._mcap_channels[cid]
+            channel_ids[cid] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                       schema_ids.get(channel.schema_id, 0), dict(channel.metadata))
+        counts["channels"] = len(channel_ids)
+        for channel_id, sequence, log_time, publish_time, data in rec._iter_raw(set(channel_ids)):
+            writer.add_message(channel_ids[channel_id], log_time, bytes(data), publish_time, sequence)
+            counts["messages"] += 1
+        for name, values in rec.metadata.items():
+            if name != METADATA_NAME:
+                writer.add_metadata(name, values)
+                counts["metadata"] += 1
+        for attachment in rec.attachments:
+            writer.add_attachment(attachment.create_time_ns, attachment.log_time_ns, attachment.name,
+                                  attachment.media_type, attachment.data)
+            counts["attachments"] += 1
+        if dropped:
+            writer.add_metadata(METADATA_NAME, {"source": os.path.basename(os.fspath(path_in)),
+                                                "dropped": json.dumps(dropped)})
         writer.finish()
         out.flush()
         os.fsync(out.fileno())
     os.replace(temporary, path_out)
-    return RecoverResult(
-        path_out=path_out,
-        input_bytes=framing.file_size,
-        readable_bytes=framing.readable_end,
-        was_complete=framing.has_footer,
-        read_error=read_error,
-        **counts,
-    )
+    torn = sum(d.length for d in integrity.damage if d.reason.startswith("torn"))
+    return RecoverResult(path_out=path_out, input_bytes=integrity.size,
+                         readable_bytes=integrity.size - integrity.dropped_bytes(),
+                         was_complete=not rec.truncated, read_error=rec.read_error, dropped=tuple(dropped),
+                         torn_bytes=torn, **counts)

@@ -138,21 +138,25 @@ def write_figures(sessions: Sequence[ReviewSession], out_dir: Path) -> dict[str,
     return written
 
 
-_SAFE_COLOR, _MISSED_COLOR = "tab:red", "tab:orange"
+_SAFE_COLOR, _MISSED_COLOR, _LOST_COLOR = "tab:red", "tab:orange", "0.3"
 
 
 def _mark_session(axes, sessions: Sequence[ReviewSession]) -> str:
     """Shade every SAFE stretch and every run of missed deadlines on each axis; the x-label's note."""
-    safe = missed = False
+    safe = missed = lost = False
     for s in sessions:
         v = s.verdict
+        gone = s.damage_intervals() if s.damaged or s.truncated else []
         for ax in axes:
             for a, b in v.safe_intervals:
                 ax.axvspan(a, max(b, a + 0.005), color=_SAFE_COLOR, alpha=0.12, lw=0, zorder=0)
             for a, b in v.missed_intervals:
                 ax.axvspan(a, max(b, a + 0.005), color=_MISSED_COLOR, alpha=0.35, lw=0, zorder=0)
-        safe, missed = safe or bool(v.safe_intervals), missed or bool(v.missed_intervals)
-    notes = [what for what, shown in (("red: adapter SAFE", safe), ("orange: deadlines missed", missed)) if shown]
+            for a, b in gone:
+                ax.axvspan(a, max(b, a + 0.005), color=_LOST_COLOR, alpha=0.3, lw=0, zorder=0, hatch="//")
+        safe, missed, lost = safe or bool(v.safe_intervals), missed or bool(v.missed_intervals), lost or bool(gone)
+    notes = [what for what, shown in (("red: adapter SAFE", safe), ("orange: deadlines missed", missed),
+                                      ("grey hatched: recording lost (damaged)", lost)) if shown]
     return f"  ({'; '.join(notes)})" if notes else ""
 
 

@@ -58,6 +58,9 @@ def _drops_text(drops: dict) -> str:
 def _session_section(s: ReviewSession) -> str:
     meta = s.metadata
     parts = [f"<h3>{html.escape(s.path.name)} &mdash; {html.escape(s.name)}</h3>"]
+    if s.damaged:
+        items = "".join(f"<li>{html.escape(line)}</li>" for line in s.damage_lines())
+        parts.append(f'<p class="warn">Damaged recording: only what verified was read; lost:</p><ul>{items}</ul>')
     if s.truncated:
         parts.append(f'<p class="warn">Truncated recording: reviewed up to {s.series.t_s[-1]:.2f} s of session time '
                      f"(what was readable). {html.escape(s.recording.read_error)}</p>")

@@ -32,15 +32,30 @@ def truncation_note(s: ReviewSession) -> str:
             f"`hil recover {s.path}` rewrites it as a complete file.")
 
 
+def damage_note(s: ReviewSession) -> str:
+    """The warning a damaged recording's review starts with: what was not read, per stream."""
+    lines = s.damage_lines()
+    return (f"WARNING: {s.path}: damaged recording: {len(lines)} loss(es) stated, nothing damaged was read:\n"
+            + "\n".join(f"  {line}" for line in lines))
+
+
+class DamagedRecordingError(Exception):
+    """A review asked of a damaged recording without allow_damaged; the message names the file and losses."""
+
+
 def metrics_document(sessions: Sequence[ReviewSession]) -> dict:
     return json_safe({"files": [{"path": str(s.path), "scenario": s.name, "truncated": s.truncated,
+                                 "damaged": s.damaged, "losses": s.damage(),
                                  "metrics": s.metrics, "session": s.verdict.table()} for s in sessions]})
 
 
 def review(paths: Sequence[str | Path], out_dir: str | Path | None = None, *, html: bool = False,
-           rrd: bool = True, progress: bool = True) -> ReviewOutput:
+           rrd: bool = True, progress: bool = True, allow_damaged: bool = False) -> ReviewOutput:
     """Open every recording, then write metrics.json, the figures, one .rrd per recording and
-    (``html``) review.html into ``out_dir`` (default: the first file's directory)."""
+    (``html``) review.html into ``out_dir`` (default: the first file's directory).
+
+    A damaged recording (hil.recording.integrity) raises DamagedRecordingError before anything is
+    written, unless ``allow_damaged``: then what verified is reviewed, with every loss stated."""
     from hil.progress import Progress
     from hil.review.figures import write_figures
     from hil.review.rrd import write_rrd
@@ -51,9 +66,14 @@ def review(paths: Sequence[str | Path], out_dir: str | Path | None = None, *, ht
             bar.step(Path(p).name, n=0)
             sessions.append(open_session(p))
             bar.step(Path(p).name)
+    damaged = [s for s in sessions if s.damaged]
+    if damaged and not allow_damaged:
+        raise DamagedRecordingError("\n".join(damage_note(s) for s in damaged)
+                                    + "\nnothing written: `--allow-damaged` reviews what verified, with these "
+                                      "losses stated; `hil recover` writes a file of the intact part")
     out = Path(out_dir) if out_dir is not None else Path(paths[0]).resolve().parent
     out.mkdir(parents=True, exist_ok=True)
-    notes = [truncation_note(s) for s in sessions if s.truncated]
+    notes = [damage_note(s) for s in damaged] + [truncation_note(s) for s in sessions if s.truncated]
     metrics_json = out / "metrics.json"
     metrics_json.write_text(json.dumps(metrics_document(sessions), indent=2) + "\n", encoding="utf-8")
     figures = write_figures(sessions, out)

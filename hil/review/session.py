@@ -111,6 +111,7 @@ class ReviewSession:
         self.figure_kinds = figure_kinds(scenario)
         self._metrics: dict | None = None
         self._verdict = None
+        self._log_to_t: tuple | None = None
 
     # -- what the recording says ------------------------------------------------------------
     @property
@@ -137,6 +138,58 @@ class ReviewSession:
         if self._metrics is None:
             self._metrics = metrics_mod.compute(self.series, self.scenario, self.pendulum_period_s)
         return self._metrics
+
+    def t_of_log_ns(self, log_ns: int) -> float:
+        """Session time of a recorder log time, by the plant's measurements (every period has one)."""
+        if self._log_to_t is None:
+            log, t = np.zeros(0), np.zeros(0)
+            for topic in self.recording.topics:
+                if topic.endswith("/plant/measurement") or topic.endswith("/plant/state"):
+                    stream = self.recording.stream(topic)
+                    if len(stream) > 1:
+                        log, t = stream["log_time_ns"].astype(float), stream["header.t"]
+                        break
+            self._log_to_t = (log, t)
+        log, t = self._log_to_t
+        if len(log) < 2:
+            return float("nan")
+        # Beyond either end: the same rate as within (a lost range may be the session's first or last part).
+        slope = (t[-1] - t[0]) / (log[-1] - log[0]) if log[-1] > log[0] else 1e-9
+        if log_ns < log[0]:
+            return float(t[0] + (log_ns - log[0]) * slope)
+        if log_ns > log[-1]:
+            return float(t[-1] + (log_ns - log[-1]) * slope)
+        return float(np.interp(log_ns, log, t))
+
+    @property
+    def damaged(self) -> bool:
+        """Part of the file did not verify (hil.recording.integrity): what it held was not read."""
+        return bool(self.recording.damaged)
+
+    def damage(self) -> list[dict]:
+        """Every stream loss of a damaged or torn file, in session time: topic, count, from/to s, why."""
+        out = []
+        for loss in self.recording.losses:
+            first = self.t_of_log_ns(loss.first_log_ns) if loss.first_log_ns is not None else None
+            last = self.t_of_log_ns(loss.last_log_ns) if loss.last_log_ns is not None else first
+            out.append({"topic": loss.topic, "messages": loss.count, "from_s": first, "to_s": last,
+                        "reason": loss.reason})
+        return out
+
+    def damage_intervals(self) -> list[tuple[float, float]]:
+        """(from, to) s of every lost range with known times, merged, for the figures' time axes."""
+        spans = sorted((d["from_s"], d["to_s"]) for d in self.damage()
+                       if d["from_s"] is not None and not math.isnan(d["from_s"]))
+        merged: list[tuple[float, float]] = []
+        for a, b in spans:
+            if merged and a <= merged[-1][1]:
+                merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+            else:
+                merged.append((a, b))
+        return merged
+
+    def damage_lines(self) -> list[str]:
+        return self.recording.damage_lines(self.t_of_log_ns)
 
     @property
     def verdict(self):
