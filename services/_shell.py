@@ -41,6 +41,7 @@ READY_CHUNK = "@ready"
 # that schedule, is not a subject for it).
 FAKE_CLOCK_ENV = "HIL_FAKE_CLOCK_OFFSET_NS"
 HEALTH_PERIOD_S = 0.5
+REFUSAL_EVENT_EVERY_S = 1.0  # invalid_input events per stream at most this often (each refusal is counted)
 REAL_TIME_SWITCH_INTERVAL_S = 0.0002
 
 log = logging.getLogger("services")
@@ -160,6 +161,8 @@ class Service:
         self.health = HealthCounters()
         self._health_lock = threading.Lock()
         self._event_seq = 0
+        self._refused: dict[str, int] = {}  # stream -> inputs refused (Service.refuse)
+        self._refused_said: dict[str, float] = {}  # stream -> monotonic s of its last invalid_input event
         self._health_seq = 0
         self.now_s = 0.0  # session time of the loop (for headers of health/events)
         self.period_s = self.setup.control_dt_s
@@ -216,12 +219,17 @@ class Service:
         self.node.close()
 
     # -- helpers -------------------------------------------------------------------------
-    def header(self, t_s: float, seq: int):
-        return codec.header(t_s, seq, self.boot, self.clock_ns())
+    def header(self, t_s: float, seq: int, stream: str) -> bytes:
+        """The encoded Header of a message on `stream` ("<service>/<stream>")."""
+        return codec.header(t_s, seq, self.boot, self.clock_ns(), stream)
 
-    def header_msg(self, t_s: float, seq: int) -> Header:
+    def header_prefix(self, t_s: float, seq: int) -> bytes:
+        """A Header without its stream, for several streams of one period (+ codec.stream_field(name))."""
+        return codec.header_prefix(t_s, seq, self.boot, self.clock_ns())
+
+    def header_msg(self, t_s: float, seq: int, stream: str) -> Header:
         """A Header message, for messages built here rather than in hil.messages.codec (Tick, Health)."""
-        return Header(t=t_s, seq=seq, boot=self.boot, publish_time_ns=self.clock_ns())
+        return Header(t=t_s, seq=seq, boot=self.boot, publish_time_ns=self.clock_ns(), stream=stream)
 
     def event(self, kind: str, detail: str, t_s: float | None = None) -> None:
         self._events_pub.put(self.event_payload(kind, detail, t_s))
@@ -230,7 +238,7 @@ class Service:
     def event_payload(self, kind: str, detail: str, t_s: float | None = None) -> bytes:
         """The next event of this service, encoded (for a recorder that writes its own straight to the file)."""
         t = self.now_s if t_s is None else t_s
-        payload = codec.event(self.header(t, self._event_seq), self.name, kind, detail)
+        payload = codec.event(self.header(t, self._event_seq, "events"), self.name, kind, detail)
         self._event_seq += 1
         return payload
 
@@ -261,6 +269,19 @@ class Service:
             if deadline_s is not None and exec_s > deadline_s:
                 self.health.overruns += 1
 
+    def refuse(self, stream: str, why: str, t_s: float | None = None) -> None:
+        """An input refused (hil.messages.codec.BadInput): counted in health; an invalid_input event at
+        most once a second per stream, with the count so far, so a flood cannot flood the log."""
+        with self._health_lock:
+            self.health.rejected_inputs += 1
+            n = self._refused[stream] = self._refused.get(stream, 0) + 1
+            now = time.monotonic()
+            due = now >= self._refused_said.get(stream, -1e9) + REFUSAL_EVENT_EVERY_S
+            if due:
+                self._refused_said[stream] = now
+        if due:
+            self.event("invalid_input", f"{stream} refused ({n} so far): {why}", t_s)
+
     def count(self, what: str, n: int = 1) -> None:
         if not n:  # the common case on every input (no seq gap): no lock taken
             return
@@ -281,7 +302,7 @@ class Service:
             h.exec_s, h.starts = [], []
             counters = (h.overruns, h.rejected_inputs, h.seq_gaps, h.drops)
         msg = Health(service=self.name)
-        msg.header.ParseFromString(self.header(self.now_s, self._health_seq))
+        msg.header.ParseFromString(self.header(self.now_s, self._health_seq, f"{self.name}/health"))
         self._health_seq += 1
         if exec_s:
             msg.loop_exec_p50_s = statistics.median(exec_s)

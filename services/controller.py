@@ -43,6 +43,8 @@ from hil.sim.loop import controller_inputs
 from services._shell import SeqTracker, Service, main_of
 
 NAME = "controller"
+COMMAND_FIELD, STATUS_FIELD = codec.stream_field("controller/command"), codec.stream_field("controller/status")
+MEASUREMENT_STREAM, PLATFORM_STREAM = "plant/measurement", "platform/state"
 log = logging.getLogger("services")
 
 
@@ -108,8 +110,9 @@ class Controller:
         state = self.state
         for k in range(3):
             state, out = cc.step(self.design, state, controller_inputs(s, k, 0.0, meas, 0.0, 0.0))
-            codec.valve_command(self.svc.header(0.0, 0), out)
-            codec.controller_status(self.svc.header(0.0, 0), out, self.swing)
+            hdr = self.svc.header_prefix(0.0, 0)
+            codec.valve_command(hdr + COMMAND_FIELD, out)
+            codec.controller_status(hdr + STATUS_FIELD, out, self.swing)
 
     def take_setpoint(self, t: float) -> None:
         with self.lock:
@@ -135,9 +138,9 @@ class Controller:
         meas, plat, payload = self.last_inputs
         msg = PlantMeasurement.FromString(payload) if payload is not None else meas
         _, out = cc.step(self.design, self.state, self.inputs_of(msg, plat, payload))
-        hdr = self.svc.header(msg.header.t, self.seq)
-        codec.valve_command(hdr, out)
-        codec.controller_status(hdr, out, self.swing)
+        hdr = self.svc.header_prefix(msg.header.t, self.seq)
+        codec.valve_command(hdr + COMMAND_FIELD, out)
+        codec.controller_status(hdr + STATUS_FIELD, out, self.swing)
 
     def answer(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None = None) -> None:
         """Command k first (the adapter waits on it), then controller/status k."""
@@ -155,9 +158,9 @@ class Controller:
         if self.pending_move is not None:
             self.take_setpoint(t)
         self.state, out = cc.step(self.design, self.state, self.inputs_of(meas, plat, payload))
-        hdr = self.svc.header(t, self.seq)
-        self.cmd_pub.put(codec.valve_command(hdr, out))
-        self.status_pub.put(codec.controller_status(hdr, out, self.swing))
+        hdr = self.svc.header_prefix(t, self.seq)
+        self.cmd_pub.put(codec.valve_command(hdr + COMMAND_FIELD, out))
+        self.status_pub.put(codec.controller_status(hdr + STATUS_FIELD, out, self.swing))
         self.seq += 1
 
 
@@ -173,7 +176,11 @@ def run(svc: Service) -> None:
     answer_now = real_time_answer(svc, ctl, latest) if svc.time_mode == "real-time" else None
 
     def on_measurement(r) -> None:
-        msg = PlantMeasurement.FromString(r.payload)
+        try:
+            msg = codec.measurement_in(r.payload)
+        except codec.BadInput as exc:  # unanswered: the adapter's deadman decides, as for a lost one
+            svc.refuse(MEASUREMENT_STREAM, str(exc))
+            return
         header = msg.header
         if svc.time_mode == "real-time":
             answer_now(msg, r.payload)  # in the Zenoh callback: no thread hand-off on the control path
@@ -182,7 +189,11 @@ def run(svc: Service) -> None:
         svc.count("seq_gaps", gaps["measurement"].gaps(header.boot, header.seq))  # bookkeeping after the answer
 
     def on_platform(r) -> None:
-        msg = PlatformState.FromString(r.payload)
+        try:
+            msg = codec.platform_in(r.payload, PLATFORM_STREAM)
+        except codec.BadInput as exc:  # the last good one stands (lockstep: the tick waits, then alarms)
+            svc.refuse(PLATFORM_STREAM, str(exc))
+            return
         svc.count("seq_gaps", gaps["platform"].gaps(msg.header.boot, msg.header.seq))
         if svc.time_mode == "lockstep":
             inputs.put(("platform", msg.header.seq), msg)

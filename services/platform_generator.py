@@ -50,7 +50,7 @@ class Platform:
         self.svc.die_if_due(t_s)  # a scenario's kill event for this service
         motion, name, fading = self.injections.motion_for(t_s)
         st = pm.platform_state_at(motion, self.geometry, t_s if eval_s is None else eval_s)
-        self.pub.put(codec.platform_state(self.svc.header(t_s, k), st, name, fading))
+        self.pub.put(codec.platform_state(self.svc.header(t_s, k, "platform/state"), st, name, fading))
         if self.hardware is not None:
             self.hardware.send(st)
         if k % keys.VIZ_DECIMATION == 0:

@@ -116,7 +116,7 @@ class PlatformOutput:
                               acceleration=pm.PoseAcceleration(nan, nan, nan, nan, nan, nan),
                               leg_lengths_m=pm.leg_lengths(self.geometry, a.pose), heave_m=a.pose.z_m,
                               heave_rate_mps=a.velocity.z_mps, heave_accel_mps2=nan)
-        self.pub.put(codec.platform_state(self.svc.header(t, self.seq), st, "actual (platform controller)", False))
+        self.pub.put(codec.platform_state(self.svc.header(t, self.seq, "platform/actual"), st, "actual (platform controller)", False))
         self.seq += 1
 
     def _clock_event(self, off: ClockOffset) -> None:

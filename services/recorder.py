@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -247,14 +248,14 @@ class Recorder:
                               rtt_ns=est.rtt_ns, uncertainty_ns=est.uncertainty_ns,
                               round_offset_ns=result.round_best.offset_ns, round_rtt_ns=result.round_best.rtt_ns,
                               window_samples=est.samples, alarm=sender.alarm.active)
-        msg.header.ParseFromString(self.svc.header(self.session_time_s(), self._sync_seq))
+        msg.header.ParseFromString(self.svc.header(self.session_time_s(), self._sync_seq, "recorder/clock_sync"))
         self._sync_seq += 1
         return msg.SerializeToString()
 
     def loss_record(self, gap: Gap) -> bytes:
         msg = RecordingLoss(topic=gap.topic, boot=gap.boot, first_seq=gap.first_seq, last_seq=gap.last_seq,
                             count=gap.count, after_t=gap.after_t_s, before_t=gap.before_t_s)
-        msg.header.ParseFromString(self.svc.header(self.session_time_s(), self._loss_seq))
+        msg.header.ParseFromString(self.svc.header(self.session_time_s(), self._loss_seq, "recorder/loss"))
         self._loss_seq += 1
         return msg.SerializeToString()
 
@@ -279,7 +280,7 @@ class Recorder:
             except OSError:
                 file_bytes = 0
             msg = RecorderStatus(
-                header=self.svc.header_msg(self.session_time_s(), self._status_seq), path=str(self.out),
+                header=self.svc.header_msg(self.session_time_s(), self._status_seq, "recorder/status"), path=str(self.out),
                 messages_received=self.received, messages_written=stats.messages_written,
                 payload_bytes_written=stats.payload_bytes_written, file_bytes=file_bytes,
                 dropped=self.svc.health.drops, lost=sum(g.count for g in self.lost),
@@ -386,8 +387,15 @@ def clock_loop(svc: Service, rec: Recorder, live: set[str], wake: threading.Even
 def status_loop(svc: Service, rec: Recorder) -> None:
     """recorder/status every STATUS_PERIOD_S (the key table's 2 Hz), until the service stops."""
     pub = svc.node.publisher(rec.status_topic)
+    said_failure = False
     while not svc.stop.wait(STATUS_PERIOD_S):
         pub.put(rec.status())
+        failure = rec.mcap.stats.failure
+        if failure and not said_failure:  # the runner ends the session by recording.on_failure
+            said_failure = True
+            svc.count("drops")
+            svc.event("recording_failed", f"{rec.out}: {failure}; the file holds what was written before and reads "
+                                          "back up to it; nothing more is written", rec.session_time_s())
 
 
 def run(svc: Service) -> None:
@@ -438,6 +446,9 @@ def run(svc: Service) -> None:
         svc.record_loop(t0, time.perf_counter() - t0)
         late = f" ({rec.after_close} arrived after the close, not written)" if rec.after_close else ""
         print(f"recorder: {stats.messages_written} messages to {out}{late}", flush=True)
+        if stats.failure:
+            print(f"recorder: FAILED: {out}: {stats.failure} (the file reads back up to the failure)", file=sys.stderr,
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ def fake_service(setup, sent: list):
                            publisher=lambda key, control=None, viz_every=None: RecordingPublisher(key, sent))
     svc = SimpleNamespace(setup=s, loaded=loaded, period_s=s.control_dt_s, node=node, now_s=0.0,
                           publisher_with_faults=lambda publisher, stream: publisher,
-                          header=lambda t, seq: codec.header(t, seq, "test", 0), die_if_due=lambda t: None,
+                          header_prefix=lambda t, seq: codec.header_prefix(t, seq, "test", 0), die_if_due=lambda t: None,
                           event=lambda *a, **k: sent.append(("event", a)))
     return svc
 
@@ -47,11 +47,11 @@ def fake_service(setup, sent: list):
 def measurement_payload(k: int, dt: float) -> bytes:
     m = Measurement(k * dt, (10, -20), (0.61, 1.02), 0.35, 0.01, (0.02, 9.8), (2.0e6, 3.0e6, 1.5e6),
                     (1.71, 1.72, 1.73, 1.74, 1.75, 1.76), math.nan)
-    return codec.plant_measurement(codec.header(k * dt, k, "plant", 0), m, "ARMED")
+    return codec.plant_measurement(codec.header(k * dt, k, "plant", 0, "plant/measurement"), m, "ARMED")
 
 
 def platform_msg(k: int, dt: float) -> PlatformState:
-    return PlatformState(header={"t": k * dt, "seq": k}, heave=0.01 * k, heave_rate=0.02, heave_accel=-0.1)
+    return PlatformState(header={"t": k * dt, "seq": k, "stream": "platform/state"}, heave=0.01 * k, heave_rate=0.02, heave_accel=-0.1)
 
 
 def test_the_command_goes_out_before_the_status(setup):

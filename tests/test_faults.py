@@ -32,7 +32,8 @@ pytestmark = pytest.mark.slow
 
 
 def _command(u, t_s: float, seq: int) -> bytes:
-    return ValveCommand(header={"t": t_s, "seq": seq, "boot": "intruder", "publish_time_ns": time.time_ns()},
+    return ValveCommand(header={"t": t_s, "seq": seq, "boot": "intruder", "publish_time_ns": time.time_ns(),
+                                "stream": "controller/command"},  # well formed: only its values are hostile
                         u=u, measurement_seq=seq).SerializeToString()
 
 

@@ -106,3 +106,60 @@ def test_event_to_log(kind, level):
     assert log.name == "plant"
     assert log.message == f"{kind.value}: why"
     assert log.timestamp.ToNanoseconds() == 1_500_000_000_250_000_000
+
+
+def _sample_payloads() -> dict[str, bytes]:
+    """One payload of every recorded stream of ours, as its sender puts it (its header names it)."""
+    from hil.transport import keys
+
+    out = {}
+    for spec in keys.STREAMS:
+        name = f"{spec.service}/{spec.stream}" if spec.service else spec.stream
+        if not spec.message_type.startswith("heave_hil.") or "<" in name or spec.service == keys.EACH_SERVICE:
+            continue
+        cls = messages.message_class_by_name(spec.message_type)
+        msg = cls()
+        if "header" in cls.DESCRIPTOR.fields_by_name:
+            msg.header.CopyFrom(messages.make_header(1.0, 7, "b", 1, stream=name))
+        for field, n in (("u", 3), ("leg_length", 6), ("position", 3), ("orientation_rpy", 3),
+                         ("velocity", 6), ("acceleration", 6)):
+            if field in cls.DESCRIPTOR.fields_by_name:
+                getattr(msg, field).extend([0.0] * n)
+        out[name] = msg.SerializeToString()
+    return out
+
+
+def test_every_streams_payload_on_every_control_input_is_refused_unless_it_is_that_stream():
+    """A payload is taken only for the stream its header names: whatever its shape, another stream's
+    message on controller/command, platform/state or plant/measurement is refused, never applied."""
+    from hil.messages import codec
+
+    payloads = _sample_payloads()
+    assert {"controller/command", "platform/state", "plant/measurement", "events"} <= set(payloads)
+    for name, payload in payloads.items():
+        cmd, mseq = codec.command_in(payload)
+        assert (mseq >= 0) == (name == "controller/command"), (name, cmd)
+        if name != "controller/command":
+            assert cmd.schema_error.startswith("not a controller/command"), (name, cmd)
+        for check, stream in ((codec.platform_in, "platform/state"), (codec.measurement_in, "plant/measurement")):
+            if name == stream:
+                check(payload)
+            else:
+                with pytest.raises(codec.BadInput, match="names stream|no header parses|names no stream"):
+                    check(payload)
+    legless = messages.PlatformState(header=messages.make_header(1.0, 1, "b", 1, stream="platform/state"))
+    with pytest.raises(codec.BadInput, match="leg_length has 0 elements, expected 6"):
+        codec.platform_in(legless.SerializeToString())
+    nan = messages.PlatformState.FromString(payloads["platform/state"])
+    nan.heave = float("nan")
+    with pytest.raises(codec.BadInput, match="heave = nan is not finite"):
+        codec.platform_in(nan.SerializeToString())
+
+
+def test_a_header_prefix_and_a_stream_field_are_the_whole_header():
+    from hil.messages import codec
+
+    for stream in ("controller/command", "events", "platform/state"):
+        assert codec.header_prefix(0.25, 3, "boot", 99) + codec.stream_field(stream) == codec.header(
+            0.25, 3, "boot", 99, stream)
+    assert messages.Header.FromString(codec.header(0.25, 3, "boot", 99, "events")).stream == "events"

@@ -46,6 +46,7 @@ def main(argv: list[str]) -> int:
         for seq in range(count):
             msg = ValveCommand(u=[float("nan")] * 3, measurement_seq=seq)
             msg.header.t, msg.header.seq, msg.header.boot = 1e9, seq, "intruder"
+            msg.header.stream = "controller/command"  # well formed: only its values are hostile
             last = msg.header.publish_time_ns = time.time_ns()
             pub.put(msg.SerializeToString())
             threading.Event().wait(0.001)  # pacing of the flood, not synchronisation

@@ -33,6 +33,7 @@ from hil.session.run import (
     RunOutcome,
     drive_run,
     open_runner_node,
+    recording_failed,
     wait_for_recorder,
     wait_until_ready,
 )
@@ -240,9 +241,11 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                                        say=say, expected_loss=lambda s: s not in tracked or tracked[s].stopping,
                                        clock_services=list(tracked),
                                        max_clock_offset_ns=None if m.session.max_clock_offset_ms is None
-                                       else int(round(m.session.max_clock_offset_ms * 1e6)))
+                                       else int(round(m.session.max_clock_offset_ms * 1e6)),
+                                       on_recording_failure=setup.scenario.recording.on_failure)
         say(f"finished: {ticks_done}/{n} ticks in {wall_s:.2f} s ({ticks_done / wall_s if wall_s else 0:.0f} ticks/s)")
-        wait_for_recorder(node, session, ticks_done, failures, events, inbox, events_before_run, mode)
+        if not recording_failed(failures):
+            wait_for_recorder(node, session, ticks_done, failures, events, inbox, events_before_run, mode)
     except (SessionFailed, UpError, proto.ProtocolError) as exc:
         if str(exc) not in failures:
             failures.append(str(exc))

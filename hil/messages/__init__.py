@@ -33,7 +33,7 @@ from hil.messages.heave_hil_pb2 import (
 )
 
 # Bump on any change of heave_hil.proto; recorded in the MCAP metadata by the lead.
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5  # 5: Header.stream
 
 OUR_MESSAGE_TYPES: tuple[type[Message], ...] = (
     Header,
@@ -82,11 +82,13 @@ class EventKind(enum.StrEnum):
     CLOCK_OFFSET = "clock_offset"        # a measured clock offset to another host
     CLOCK_ALARM = "clock_alarm"          # a sender's clock-offset uncertainty passed the recorder's threshold (or came back)
     RECORDING_LOSS = "recording_loss"    # samples the recorder could not recover after a cut; detail has interval and count
+    RECORDING_FAILED = "recording_failed"  # the disk refused the file (full, failing, gone); detail: why, what it holds
     INFO = "info"
 
 
 _EVENT_LOG_LEVEL: dict[str, int] = {
     EventKind.SAFE_ENTERED: Log.ERROR,
+    EventKind.RECORDING_FAILED: Log.ERROR,
     EventKind.ESTOP: Log.ERROR,
     EventKind.LOCKSTEP_TIMEOUT: Log.ERROR,
     EventKind.STALE_COMMAND: Log.WARNING,
@@ -103,10 +105,11 @@ _EVENT_LOG_LEVEL: dict[str, int] = {
 }
 
 
-def make_header(t: float, seq: int, boot: str, publish_time_ns: int) -> Header:
+def make_header(t: float, seq: int, boot: str, publish_time_ns: int, stream: str = "") -> Header:
     """A Header: session time ``t`` (s), ``seq`` (from 0 per stream and run), ``boot``
-    (the sender's run id) and ``publish_time_ns`` (sender's wall clock, Unix ns)."""
-    return Header(t=t, seq=seq, boot=boot, publish_time_ns=publish_time_ns)
+    (the sender's run id), ``publish_time_ns`` (sender's wall clock, Unix ns) and ``stream``
+    ("<service>/<stream>", which control-path inputs check; empty: not for one)."""
+    return Header(t=t, seq=seq, boot=boot, publish_time_ns=publish_time_ns, stream=stream)
 
 
 def schema_name(message_class: type[Message] | Message) -> str:

@@ -5,6 +5,7 @@ produced it.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
@@ -19,7 +20,8 @@ from hil.messages import (
     PlatformState,
     ValveCommand,
 )
-from hil.messages.fastpb import encoder, fixed_reader
+from hil.messages.fastpb import encoder, fixed_reader, varint
+from hil.messages.heave_hil_pb2 import HeaderOnly
 from hil.plant import model as plant_model
 from hil.plant.sensors import Measurement
 from hil.safety import state_machine as safety
@@ -35,9 +37,46 @@ _valve_command = encoder(ValveCommand, u=3)
 _controller_status = encoder(ControllerStatus, x_ref=2, xd_ref=2, qd_ref=3, tool_measured=2)
 
 
-def header(t_s: float, seq: int, boot: str, publish_time_ns: int) -> bytes:
-    """The encoded Header every message of ours carries."""
-    return _header(t_s, seq, boot, publish_time_ns)
+def header(t_s: float, seq: int, boot: str, publish_time_ns: int, stream: str) -> bytes:
+    """The encoded Header every message of ours carries; `stream`: "<service>/<stream>" it goes out on."""
+    return _header(t_s, seq, boot, publish_time_ns, stream)
+
+
+def header_prefix(t_s: float, seq: int, boot: str, publish_time_ns: int) -> bytes:
+    """A Header without its stream; `prefix + stream_field(name)` == header(..., name), byte for byte (the
+    stream is its last field): one encode for the several streams of a simulated period."""
+    return _header(t_s, seq, boot, publish_time_ns, "")[:-len(_EMPTY_STREAM)]
+
+
+@functools.lru_cache(maxsize=256)
+def stream_field(stream: str) -> bytes:
+    """Header's stream field, encoded (cached: a session has a few dozen streams)."""
+    return _STREAM_TAG + varint(len(stream.encode())) + stream.encode()
+
+
+_STREAM_TAG = bytes([5 << 3 | 2])  # Header.stream: field 5, length-delimited
+_EMPTY_STREAM = _STREAM_TAG + b"\x00"
+
+
+class BadInput(ValueError):
+    """A control-path input refused: the message says what was wrong with it."""
+
+
+class WrongStream(BadInput):
+    """A payload whose header names another stream than the one it arrived on (or none)."""
+
+
+def check_stream(payload: bytes, expected: str) -> Header:
+    """The payload's header, when it names `expected`; WrongStream otherwise (or on bytes that do not
+    parse). Checked before anything else of a control-path input is decoded or applied."""
+    try:
+        hdr = HeaderOnly.FromString(payload).header
+    except Exception as exc:  # protobuf's DecodeError, and its RuntimeWarning-free variants
+        raise WrongStream(f"not one of our messages (no header parses: {exc})") from None
+    if hdr.stream != expected:
+        named = f"names stream {hdr.stream!r}" if hdr.stream else "names no stream"
+        raise WrongStream(f"its header {named}, not {expected!r}")
+    return hdr
 
 
 def platform_state(hdr: bytes, st, profile_name: str, ramping: bool) -> bytes:
@@ -137,6 +176,45 @@ def crane_scene(t_ns: int, q: tuple[float, ...], l1_m: float, l2_m: float, lc_m:
 
 
 # -- wire -> the cores' values (what the plant adapter's backends take in) --------------------
+# What the plant and the controller need of a platform/state: (field, lengths it may have; 0 = absent).
+_PLATFORM_SHAPES = (("position", (0, 3)), ("orientation_rpy", (0, 3)), ("velocity", (0, 6)), ("acceleration", (0, 6)),
+                    ("leg_length", (6,)))
+
+
+def platform_in(payload: bytes, stream: str = "platform/state") -> PlatformState:
+    """A platform state as an input takes it: its header names `stream`, its vectors have their shapes and
+    every number is finite; BadInput naming what is wrong otherwise (a fault, a hostile or foreign sender)."""
+    check_stream(payload, stream)
+    try:
+        msg = PlatformState.FromString(payload)
+    except Exception as exc:  # protobuf's DecodeError
+        raise BadInput(f"not a heave_hil.PlatformState: {exc}") from None
+    for name, lengths in _PLATFORM_SHAPES:
+        n = len(getattr(msg, name))
+        if n not in lengths:
+            raise BadInput(f"{name} has {n} elements, expected {' or '.join(map(str, lengths))}")
+    for name in ("heave", "heave_rate", "heave_accel"):
+        if not math.isfinite(getattr(msg, name)):
+            raise BadInput(f"{name} = {getattr(msg, name)} is not finite")
+    if not math.isfinite(msg.header.t):
+        raise BadInput(f"header.t = {msg.header.t} is not finite")
+    for name, _ in _PLATFORM_SHAPES:
+        bad = [v for v in getattr(msg, name) if not math.isfinite(v)]
+        if bad:
+            raise BadInput(f"{name} holds {bad[0]}, not finite")
+    return msg
+
+
+def measurement_in(payload: bytes) -> PlantMeasurement:
+    """A plant measurement as the controller takes it: its header names plant/measurement; BadInput else
+    (its values are the estimator's to judge, as a real sensor's would be)."""
+    check_stream(payload, "plant/measurement")
+    try:
+        return PlantMeasurement.FromString(payload)
+    except Exception as exc:  # protobuf's DecodeError
+        raise BadInput(f"not a heave_hil.PlantMeasurement: {exc}") from None
+
+
 def tilt_of(msg: PlatformState) -> plant_model.DeckTilt:
     """The deck rotation the plant feels from a platform/state message (level if it carries no pose)."""
     if len(msg.orientation_rpy) < 3 or len(msg.velocity) < 6 or len(msg.acceleration) < 6:
@@ -144,8 +222,16 @@ def tilt_of(msg: PlatformState) -> plant_model.DeckTilt:
     return plant_model.deck_tilt(msg.orientation_rpy[0], msg.orientation_rpy[1], msg.velocity[4], msg.acceleration[4])
 
 
+COMMAND_STREAM = "controller/command"
+
+
 def command_in(payload: bytes) -> tuple[safety.CommandIn, int]:
-    """The command as the state machine sees it, and its measurement_seq (-1 if undecodable)."""
+    """The command as the state machine sees it, and its measurement_seq (-1 if undecodable or not a
+    controller/command: a payload of another stream is refused whatever its shape)."""
+    try:
+        check_stream(payload, COMMAND_STREAM)
+    except WrongStream as exc:
+        return safety.CommandIn(float("nan"), (), -1, f"not a {COMMAND_STREAM}: {exc}"), -1
     try:
         msg = ValveCommand.FromString(payload)
     except Exception as exc:  # a payload of another schema: refused and counted, never applied

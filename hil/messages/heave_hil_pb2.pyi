@@ -7,16 +7,18 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class Header(_message.Message):
-    __slots__ = ("t", "seq", "boot", "publish_time_ns")
+    __slots__ = ("t", "seq", "boot", "publish_time_ns", "stream")
     T_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     BOOT_FIELD_NUMBER: _ClassVar[int]
     PUBLISH_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    STREAM_FIELD_NUMBER: _ClassVar[int]
     t: float
     seq: int
     boot: str
     publish_time_ns: int
-    def __init__(self, t: _Optional[float] = ..., seq: _Optional[int] = ..., boot: _Optional[str] = ..., publish_time_ns: _Optional[int] = ...) -> None: ...
+    stream: str
+    def __init__(self, t: _Optional[float] = ..., seq: _Optional[int] = ..., boot: _Optional[str] = ..., publish_time_ns: _Optional[int] = ..., stream: _Optional[str] = ...) -> None: ...
 
 class PlantState(_message.Message):
     __slots__ = ("header", "q", "qd", "tool_local", "tool_global", "u_applied", "spool", "p_piston", "cylinder_position", "heave", "heave_rate", "heave_accel", "arm_state", "load_holding_open", "payload_global")

@@ -51,6 +51,9 @@ def session_metadata(config: dict, mode: str) -> dict[str, str]:
     }
 
 
+_STREAM_FIELDS = {name: codec.stream_field(name) for name in ("platform/state", "plant/measurement", "plant/state",
+                                                                "controller/command", "controller/status")}
+
 class McapSink:
     """Writes every control period of an in-process session as the distributed services would."""
 
@@ -75,17 +78,20 @@ class McapSink:
 
     def period(self, p) -> None:
         t_ns = self.stamp(p.t_s)
-        hdr = codec.header(p.t_s, p.k, self.boot, t_ns)
+        hdr = codec.header_prefix(p.t_s, p.k, self.boot, t_ns)  # + each stream's field, as the services send
+        f = _STREAM_FIELDS
         tp = self.topics
         w = self.recorder.write
         plat = p.platform
-        w(tp["platform/state"], codec.platform_state(hdr, plat, "", False), t_ns, t_ns, p.k)
-        w(tp["plant/measurement"], codec.plant_measurement(hdr, p.measurement, p.arm_state), t_ns, t_ns, p.k)
-        w(tp["plant/state"], codec.plant_state(hdr, p.truth, p.u_applied,
+        w(tp["platform/state"], codec.platform_state(hdr + f["platform/state"], plat, "", False), t_ns, t_ns, p.k)
+        w(tp["plant/measurement"], codec.plant_measurement(hdr + f["plant/measurement"], p.measurement, p.arm_state),
+          t_ns, t_ns, p.k)
+        w(tp["plant/state"], codec.plant_state(hdr + f["plant/state"], p.truth, p.u_applied,
                                               (plat.heave_m, plat.heave_rate_mps, plat.heave_accel_mps2),
                                               p.arm_state, p.load_holding_open), t_ns, t_ns, p.k)
-        w(tp["controller/command"], codec.valve_command(hdr, p.command), t_ns, t_ns, p.k)
-        w(tp["controller/status"], codec.controller_status(hdr, p.command, self.swing_damping), t_ns, t_ns, p.k)
+        w(tp["controller/command"], codec.valve_command(hdr + f["controller/command"], p.command), t_ns, t_ns, p.k)
+        w(tp["controller/status"], codec.controller_status(hdr + f["controller/status"], p.command, self.swing_damping),
+          t_ns, t_ns, p.k)
         if p.k % keys.VIZ_DECIMATION == 0:
             w(tp["viz/platform"], codec.platform_transform(t_ns, plat.pose), t_ns, t_ns)
             w(tp["viz/crane"], codec.crane_scene(t_ns, p.truth.q, *self.geometry), t_ns, t_ns)
@@ -95,7 +101,7 @@ class McapSink:
     def event(self, t_s: float, seq: int, source: str, kind: str, detail: str) -> None:
         self._next_event_seq = max(self._next_event_seq, seq + 1)
         t_ns = self.stamp(t_s)
-        self.recorder.write(self.topics["events"], codec.event(codec.header(t_s, seq, self.boot, t_ns), source, kind, detail),
+        self.recorder.write(self.topics["events"], codec.event(codec.header(t_s, seq, self.boot, t_ns, "events"), source, kind, detail),
                             t_ns, t_ns, seq)
 
     def close(self) -> None:

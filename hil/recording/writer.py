@@ -15,6 +15,7 @@ instead, for CI).
 from __future__ import annotations
 
 import dataclasses
+import errno
 import logging
 import os
 import sys
@@ -38,6 +39,9 @@ def _is_uint64(value: object) -> bool:
     return type(value) is int and 0 <= value < _UINT64_LIMIT
 
 
+FILE_CHECK_S = 1.0  # how often the recorder checks that its path is still its file
+
+
 class RecorderClosed(RuntimeError):
     """The recorder was used after close()."""
 
@@ -54,6 +58,7 @@ class RecorderStats:
     write_errors: int = 0        # I/O or other errors while writing
     flushes: int = 0
     last_error: str = ""
+    failure: str = ""            # the I/O error that ended the file early (it reads back up to it), if one
 
 
 class McapRecorder:
@@ -95,8 +100,12 @@ class McapRecorder:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}")
         if not flush_interval_s > 0:
             raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        self._path = os.fspath(output) if isinstance(output, (str, os.PathLike)) else None
+        self._checked_at = clock()
         if isinstance(output, (str, os.PathLike)):
-            self._stream: IO[bytes] = open(output, "wb")
+            # Unbuffered: every byte ChunkWriter counts as written is with the OS, so on a full or failing
+            # disk the file can be cut back to its last whole record (see _fail); chunks go out whole anyway.
+            self._stream: IO[bytes] = open(output, "wb", buffering=0)
             self._owns_stream = True
         else:
             self._stream = output
@@ -119,6 +128,7 @@ class McapRecorder:
         # topic -> (channel id, message class, scratch instance that validates payloads)
         self._channels: dict[str, tuple[int, type[Message], Message]] = {}
         self.stats = RecorderStats()
+        self._good_end = 0  # bytes known to be whole records with the OS (after the last successful flush)
         self._flush_locked()
         self._last_flush = clock()
         self._stop_flusher = threading.Event()
@@ -278,7 +288,13 @@ class McapRecorder:
         with self._lock:
             self._check_open()
             with self._io_lock:
-                self._writer.add_metadata(name, dict(data))
+                if self.stats.failure:
+                    return
+                try:
+                    self._writer.add_metadata(name, dict(data))
+                except OSError as exc:
+                    self._fail(exc)
+                    return
             self._safe_flush_locked()
 
     def add_attachment(
@@ -289,13 +305,19 @@ class McapRecorder:
         with self._lock:
             self._check_open()
             with self._io_lock:
-                self._writer.add_attachment(
-                    create_time=create_time_ns,
-                    log_time=time.time_ns() if log_time_ns is None else log_time_ns,
-                    name=name,
-                    media_type=media_type,
-                    data=bytes(data),
-                )
+                if self.stats.failure:
+                    return
+                try:
+                    self._writer.add_attachment(
+                        create_time=create_time_ns,
+                        log_time=time.time_ns() if log_time_ns is None else log_time_ns,
+                        name=name,
+                        media_type=media_type,
+                        data=bytes(data),
+                    )
+                except OSError as exc:
+                    self._fail(exc)
+                    return
             self._safe_flush_locked()
 
     # -- closing --------------------------------------------------------------------------
@@ -309,14 +331,18 @@ class McapRecorder:
             if self._closed:
                 return self.stats
             self._closed = True
-            try:
-                with self._io_lock:
-                    self._writer.finish()
-                    self._stream.flush()
-                    if self._fsync:
-                        os.fsync(self._stream.fileno())
-            finally:
-                if self._owns_stream:
+            with self._io_lock:
+                if not self.stats.failure:
+                    try:
+                        self._writer.flush()  # the last chunk first: a disk too full for the summary keeps it
+                        self._good_end = self._writer.position
+                        self._writer.finish()
+                        self._stream.flush()
+                        if self._fsync:
+                            os.fsync(self._stream.fileno())
+                    except OSError as exc:  # no room for the summary: the file ends at its last whole chunk
+                        self._fail(exc)
+                if self._owns_stream and not self._stream.closed:
                     self._stream.close()
         if any((self.stats.rejected_payloads, self.stats.rejected_times,
                 self.stats.unknown_topics, self.stats.write_errors)):
@@ -334,20 +360,66 @@ class McapRecorder:
 
     def _flush_locked(self) -> None:
         with self._io_lock:  # a flusher's chunk in progress first
-            self._writer.flush()  # closes the chunk, writes it and flushes the file object
-            if self._fsync:
-                os.fsync(self._stream.fileno())
+            if self.stats.failure:
+                return
+            try:
+                self._writer.flush()  # closes the chunk, writes it and flushes the file object
+                if self._fsync:
+                    os.fsync(self._stream.fileno())
+            except OSError as exc:
+                self._fail(exc)
+                return
+            self._good_end = self._writer.position
             self.stats.flushes += 1
+            self._check_file()
+
+    def _check_file(self) -> None:
+        """Once a second: is the path still this file? A removed or replaced file (its directory deleted,
+        a clean-up job) takes every write without an error, into a file nobody will find."""
+        now = self._clock()
+        if self._path is None or now - self._checked_at < FILE_CHECK_S:
+            return
+        self._checked_at = now
+        try:
+            same = os.path.samestat(os.stat(self._path), os.fstat(self._stream.fileno()))
+        except OSError:
+            same = False
+        if not same:
+            self._fail(FileNotFoundError(errno.ENOENT, f"{self._path} was removed or replaced while recording"))
+    def _fail(self, exc: OSError) -> None:
+        """Under _io_lock: the disk refused (full, failing, gone). Cut the file back to its last whole
+        record, so that it reads back up to the failure, and write nothing more to it; the owner sees
+        stats.failure and says so (the recorder service publishes recording_failed)."""
+        if self.stats.failure:
+            return
+        self.stats.failure = f"{errno.errorcode.get(exc.errno, type(exc).__name__)}: {exc.strerror or exc}"
+        self._count_error("write_errors", f"recording failed: {self.stats.failure}")
+        if self._owns_stream:
+            try:
+                os.ftruncate(self._stream.fileno(), self._good_end)
+            except OSError:
+                pass  # the file's directory or device is gone: nothing left to cut
+            try:
+                self._stream.close()
+            except OSError:
+                pass
 
     def _write_sealed(self, sealed) -> str | None:
         """Under _io_lock alone: write a sealed chunk (if any), flush; the error, if one (strict: raised)."""
+        if self.stats.failure:
+            return None  # counted once, when it failed
         try:
             if sealed is not None:
                 self._writer.write_chunk(sealed)
             self._stream.flush()
             if self._fsync:
                 os.fsync(self._stream.fileno())
+            self._good_end = self._writer.position
             self.stats.flushes += 1
+            self._check_file()
+        except OSError as exc:
+            self._fail(exc)
+            return None
         except Exception as exc:  # an I/O error must not stop the flusher
             if self._strict:
                 raise
@@ -359,8 +431,13 @@ class McapRecorder:
         """One message into the chunk, counted; a refusal counted too, never raised (strict: raised)."""
         if self._closed:
             return self._reject_locked("write_errors", "write after close")
+        if self.stats.failure:
+            return False  # counted once, when the disk refused
         try:  # ChunkWriter checks every field before it appends a byte: a refusal leaves the chunk whole
             self._writer.add_message(channel_id, log_time_ns, payload, publish_time_ns, int(sequence) & _UINT32_MASK)
+        except OSError as exc:  # a full chunk written here (no flusher) and the disk refused it
+            self._fail(exc)
+            return False
         except Exception as exc:  # telemetry must not stop the caller's loop
             what = topic or f"channel {channel_id}"  # named only when refused: no string per message
             if not _is_uint64(log_time_ns) or not _is_uint64(publish_time_ns):

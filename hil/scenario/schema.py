@@ -93,6 +93,9 @@ class TransportSpec:
 @dataclass(frozen=True)
 class RecordingSpec:
     session: str = "local"  # key expressions are hil/<session>/...
+    # The disk refused the file (full, failing, gone): "stop" ends the session in order (adapter DISARMED,
+    # the services stopped), "continue" runs it to its end unrecorded; either way the run exits non-zero.
+    on_failure: Literal["stop", "continue"] = "stop"
 
 
 @dataclass(frozen=True)

@@ -180,9 +180,11 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                                        tick_timeout_s=tick_timeout_s, run_timeout_s=run_timeout_s,
                                        failures=failures, events=events, check=check_children, say=say,
                                        expected_loss=lambda item: item == "recorder" or children[item].stopping,
-                                       clock_services=list(SERVICES), max_clock_offset_ns=max_clock_offset_ns)
+                                       clock_services=list(SERVICES), max_clock_offset_ns=max_clock_offset_ns,
+                                       on_recording_failure=sc.recording.on_failure)
         say(f"finished: {ticks_done}/{n} ticks in {wall_s:.2f} s ({ticks_done / wall_s if wall_s else 0:.0f} ticks/s)")
-        wait_for_recorder(node, session, ticks_done, failures, events, inbox, events_before_run, mode, backend)
+        if not recording_failed(failures):  # else the file ended early: nothing more to wait for
+            wait_for_recorder(node, session, ticks_done, failures, events, inbox, events_before_run, mode, backend)
     except SessionFailed as exc:
         if str(exc) not in failures:
             failures.append(str(exc))
@@ -316,13 +318,16 @@ def check_session_clocks(node: Node, services, max_offset_ns: int, say) -> None:
 
 def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, arm: bool, tick_timeout_s: float,
               run_timeout_s: float | None, failures: list[str], events: list, check, say,
-              expected_loss, clock_services=(), max_clock_offset_ns: int | None = None) -> tuple[int, float]:
+              expected_loss, clock_services=(), max_clock_offset_ns: int | None = None,
+              on_recording_failure: str = "stop") -> tuple[int, float]:
     """Arm, start the session clock, and wait for the adapter's done/aborted tick: (ticks done, wall s).
 
     expected_loss(service): True when a readiness token going away is no news (a stop under way).
     A token that comes back (a reconnected link) is reported as ready again; nothing re-arms.
     Real-time: before t0 is chosen the clocks of `clock_services` are checked against the runner's
     (`check_session_clocks`; limit `max_clock_offset_ns`, default a quarter of `dt_s`).
+    The recorder's recording_failed: a failure of the session; on_recording_failure "stop" disarms the
+    adapter and ends the run at once (an orderly end, not SAFE), "continue" runs on to the end.
     """
     ticks_done, wall_s = 0, 0.0
     if mode == "real-time" and clock_services:
@@ -352,6 +357,7 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
     say(f"running {n} ticks ({mode})")
     deadline = time.monotonic() + limit
     grace_until = None  # after a failure: time for the adapter to go SAFE and end the run itself
+    deferred: list[str] = []  # failures that do not end the run (a recording failure under "continue")
     finished = False
     while not finished:
         check()
@@ -370,6 +376,15 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
             events.append(item)
             if item[1] == "lockstep_timeout":
                 failures.append(f"lockstep timeout alarm from {item[0]}: {item[2]}")
+            elif item[1] == "recording_failed":
+                if on_recording_failure == "stop":  # an unrecorded test is no result: end it in order
+                    failures.append(f"recording failed: {item[2]}")
+                    say(f"recording failed: {item[2]}; ending the session (recording.on_failure = \"stop\")")
+                    _disarm(node, say)
+                    wall_s = time.perf_counter() - start_wall
+                    break
+                deferred.append(f"recording failed: {item[2]}")  # fails the session, but does not end it
+                say(f"recording failed: {item[2]}; running on unrecorded (recording.on_failure = \"continue\")")
         elif kind == "tick" and item.phase in (PHASE_DONE, PHASE_ABORTED):
             wall_s = time.perf_counter() - start_wall
             ticks_done = item.tick
@@ -382,6 +397,7 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
             say(f"{item} ready again")
     if not wall_s:
         wall_s = time.perf_counter() - start_wall
+    failures.extend(deferred)
     return ticks_done, wall_s
 
 
@@ -395,6 +411,17 @@ def _start_viewer(session: str, endpoint: str, viewer: str, scenario: str, overr
         raise SessionFailed(str(exc)) from exc
     say(f"started viewer pid={proc.process.pid} -> {viewer or 'the default viewer URL'}")
     return proc
+
+
+def _disarm(node: Node, say) -> None:
+    """An operator's disarm, before the services stop: valves neutral and load-holding valves closed by
+    the adapter's own rule (DISARMED, not SAFE)."""
+    for r in node.session.get(node.key("arm", "plant"),
+                              payload=ArmRequest(action="disarm", note="recording failed").SerializeToString(),
+                              timeout=2.0):
+        if r.ok is not None:
+            reply = ArmReply.FromString(r.ok.payload.to_bytes())
+            say(f"disarm: {reply.detail}" if reply.accepted else f"disarm refused: {reply.detail}")
 
 
 def _arm(node: Node, arm: bool, say) -> None:
@@ -412,6 +439,10 @@ def _arm(node: Node, arm: bool, say) -> None:
             raise SessionFailed(f"plant refused to arm: {reply.detail if reply else 'no reply'}")
         threading.Event().wait(0.02)  # retry back-off while the adapter learns of the controller
     say("armed" if arm else "not armed: valves stay neutral until `hil arm`")
+
+
+def recording_failed(failures: list[str]) -> bool:
+    return any(f.startswith("recording failed: ") for f in failures)
 
 
 def wait_for_recorder(node: Node, session: str, ticks_done: int, failures: list[str], events: list, inbox,

@@ -5,7 +5,8 @@ Zenoh AdvancedPublisher: it numbers its samples and keeps the last `RECOVERY_WIN
 in a cache, and sends a sporadic heartbeat (its last number, only when it changed) so that a
 subscriber also notices samples lost at the end of a burst. The recorder subscribes with an
 AdvancedSubscriber that, on a gap in the numbers, queries that publisher's cache for what it
-missed. A cut that, with the lease and the reconnect, stays inside the window (about 5 s of cut
+missed, and that asks every publisher (found by its detection token) for its cache on matching:
+what a service put before the recorder's subscription reached it is recorded too. A cut that, with the lease and the reconnect, stays inside the window (about 5 s of cut
 for 10 s) loses nothing from the recording (docs/recording-sync.md);
 control-path subscribers stay plain (a recovered, stale command must never reach a valve).
 
@@ -61,6 +62,7 @@ def publisher_options(key_expr: str) -> dict[str, Any]:
     return {
         "cache": zext.CacheConfig(cache_samples(rate_of(key_expr))),
         "sample_miss_detection": zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=HEARTBEAT_PERIOD_S),
+        "publisher_detection": True,  # a recorder that subscribes later still gets what was put before (history)
     }
 
 
@@ -69,9 +71,12 @@ def declare_publisher(session: zenoh.Session, key_expr: str, **qos: Any) -> zext
 
 
 def declare_subscriber(session: zenoh.Session, key_expr: str, callback) -> zext.AdvancedSubscriber:
-    """A subscriber that asks the publishers' caches for what a gap or a heartbeat says it missed."""
+    """A subscriber that asks the publishers' caches for what a gap or a heartbeat says it missed, and for
+    what each publisher put before the two were matched (history, also of publishers that appear later):
+    a service's first events, put while the recorder's subscription was still on its way, are recorded."""
     return zext.declare_advanced_subscriber(
-        session, key_expr, callback, recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True)
+        session, key_expr, callback, recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+        history=zext.HistoryConfig(detect_late_publishers=True),
     )
 
 

@@ -155,7 +155,7 @@ class MavlinkPlant:
         if started and self.k < self.n:
             self.svc.now_s = t
             publish_ns = time.time_ns()
-            hdr = codec.header(t, self.k, self.svc.boot, publish_ns)
+            hdr = codec.header(t, self.k, self.svc.boot, publish_ns, "plant/measurement")
             self.meas_pub.put(codec.plant_measurement(hdr, meas, str(self.safety.arm)))
             self.meas_publish_ns[self.k] = publish_ns
             if self.k > 0:
@@ -190,7 +190,7 @@ class MavlinkPlant:
         missed = answer_ns == 0
         self.misses += missed
         sent_ns = self.meas_publish_ns.pop(k - 1, 0)
-        msg = LoopTiming(header=self.svc.header_msg(t, k), measurement_seq=k - 1, measurement_publish_ns=sent_ns,
+        msg = LoopTiming(header=self.svc.header_msg(t, k, "plant/timing"), measurement_seq=k - 1, measurement_publish_ns=sent_ns,
                          command_receive_ns=answer_ns, deadline_missed=missed, commands_received=received,
                          wake_late_s=late_s)  # late_s: rig sample time -> handled here (transit + our delay)
         self.timing_pub.put(msg.SerializeToString())
@@ -198,7 +198,7 @@ class MavlinkPlant:
     def publish_truth(self, k: int, t: float, rt) -> None:
         """plant/state k from the rig's RIG_TRUTH: after the measurement, off the control path."""
         arm = str(self.safety.arm)
-        self.state_pub.put(codec.plant_state(codec.header(t, k, self.svc.boot, time.time_ns()), rt.truth,
+        self.state_pub.put(codec.plant_state(codec.header(t, k, self.svc.boot, time.time_ns(), "plant/state"), rt.truth,
                                              rt.valve_applied, rt.heave, arm, rt.load_holding_open))
         if k % keys.VIZ_DECIMATION == 0:
             self.viz_pub.put(codec.crane_scene((self.t0_ns or 0) + int(round(t * 1e9)), rt.truth.q, *self.viz_geometry))
@@ -247,7 +247,7 @@ class MavlinkPlant:
         from hil.messages.heave_hil_pb2 import Tick
 
         t = tick_time_s(k, self.svc.setup.control_dt_s)
-        self.tick_pub.put(Tick(header=self.svc.header_msg(t, 0), tick=k, ticks_total=self.n, phase=phase,
+        self.tick_pub.put(Tick(header=self.svc.header_msg(t, 0, "lockstep/tick"), tick=k, ticks_total=self.n, phase=phase,
                                detail=detail).SerializeToString())
 
 

@@ -52,6 +52,7 @@ from services._shell import SeqTracker, Service
 from services.plant_adapter import arm_query
 
 NAME = "plant"
+PLATFORM_STREAM = "platform/state"
 DESCRIPTION = "plant adapter, simulated backend: the simulated rig in this process, with the arm state machine"
 CONTROLLER = "controller"
 
@@ -106,7 +107,7 @@ class Plant:
     def sense_and_publish(self, k: int, t: float, plat: PlatformState):
         meas = sense_period(self.setup, self.noise, t, self.state, self.u_applied, self.lhv_open,
                             plat.heave, plat.heave_accel, tuple(plat.leg_length), codec.tilt_of(plat))
-        self.meas_pub.put(codec.plant_measurement(self.svc.header(t, k), meas, str(self.safety.arm)))
+        self.meas_pub.put(codec.plant_measurement(self.svc.header(t, k, "plant/measurement"), meas, str(self.safety.arm)))
         for ev in sensor_fault_events(self.noise.faults, t):  # after the measurement: never in its way
             self.svc.event(ev.kind, ev.detail, t)
         return meas
@@ -139,7 +140,7 @@ class Plant:
         """plant/state k (truth at t, before the step), the crane's scene, the state machine's events."""
         plat, out = p.platform, p.out
         truth = plant_model.truth(self.setup.plant_packed, p.state_before, plat.heave, codec.tilt_of(plat).angle_rad)
-        self.state_pub.put(codec.plant_state(self.svc.header(p.t, p.k), truth, out.u_applied,
+        self.state_pub.put(codec.plant_state(self.svc.header(p.t, p.k, "plant/state"), truth, out.u_applied,
                                              (plat.heave, plat.heave_rate, plat.heave_accel),
                                              str(out.arm_state), out.load_holding_open))
         if p.k % keys.VIZ_DECIMATION == 0:
@@ -168,7 +169,7 @@ class Plant:
 
     def tick(self, phase: str, k: int, n: int, detail: str = "") -> None:
         t = tick_time_s(k, self.setup.control_dt_s)
-        self.tick_pub.put(Tick(header=self.svc.header_msg(t, self.tick_seq), tick=k, ticks_total=n, phase=phase,
+        self.tick_pub.put(Tick(header=self.svc.header_msg(t, self.tick_seq, "lockstep/tick"), tick=k, ticks_total=n, phase=phase,
                                detail=detail).SerializeToString())
         self.tick_seq += 1
 
@@ -192,7 +193,11 @@ def run(svc: Service) -> None:
         inputs.put(("command", mseq), (cmd, r.receive_time_ns) if svc.time_mode == "real-time" else cmd)
 
     def on_platform(r) -> None:
-        msg = PlatformState.FromString(r.payload)
+        try:
+            msg = codec.platform_in(r.payload, PLATFORM_STREAM)
+        except codec.BadInput as exc:  # never into the plant: the last good one stands, late is counted
+            svc.refuse(PLATFORM_STREAM, str(exc))
+            return
         svc.count("seq_gaps", gaps["platform"].gaps(msg.header.boot, msg.header.seq))
         inputs.put(("platform", msg.header.seq), msg)
 
@@ -465,7 +470,7 @@ class RealTimePlant:
         meas = sense_period(svc.setup, plant.noise, t, plant.state, plant.u_applied, plant.lhv_open,
                             plat.heave, plat.heave_accel, tuple(plat.leg_length), tilt)
         publish_ns = time.time_ns()
-        plant.meas_pub.put(codec.plant_measurement(codec.header(t, k, svc.boot, publish_ns), meas, str(plant.safety.arm)))
+        plant.meas_pub.put(codec.plant_measurement(codec.header(t, k, svc.boot, publish_ns, "plant/measurement"), meas, str(plant.safety.arm)))
         self.meas_publish_ns[k] = publish_ns  # the controller's answer is timed from here
         plant.last_meas = meas
         events.extend(sensor_fault_events(plant.noise.faults, t))  # published with the period's other events
@@ -476,7 +481,7 @@ class RealTimePlant:
         plant, svc = self.plant, self.svc
         k, t, plat, tilt, out, events, cmds, wake_late_s = rest
         truth = plant_model.truth(svc.setup.plant_packed, plant.state, plat.heave, tilt.angle_rad)
-        plant.state_pub.put(codec.plant_state(svc.header(t, k), truth, plant.u_applied,
+        plant.state_pub.put(codec.plant_state(svc.header(t, k, "plant/state"), truth, plant.u_applied,
                                               (plat.heave, plat.heave_rate, plat.heave_accel),
                                               str(out.arm_state), out.load_holding_open))
         if k % keys.VIZ_DECIMATION == 0:
@@ -495,7 +500,7 @@ class RealTimePlant:
         sent_ns = self.meas_publish_ns.pop(k - 1, 0)
         for old in [i for i in self.meas_publish_ns if i < k - 8]:
             del self.meas_publish_ns[old]
-        msg = LoopTiming(header=self.svc.header_msg(tick_time_s(k, self.dt_s), k), measurement_seq=k - 1,
+        msg = LoopTiming(header=self.svc.header_msg(tick_time_s(k, self.dt_s), k, "plant/timing"), measurement_seq=k - 1,
                          measurement_publish_ns=sent_ns, command_receive_ns=answer[0] if answer else 0,
                          deadline_missed=missed, commands_received=len(cmds), wake_late_s=wake_late_s)
         self.timing_pub.put(msg.SerializeToString())
