@@ -10,6 +10,7 @@ SIGTERM. Health (`<service>/health`, 2 Hz) and events (`hil/<session>/events`) g
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import gc
 import logging
 import os
@@ -41,6 +42,7 @@ READY_CHUNK = "@ready"
 # that schedule, is not a subject for it).
 FAKE_CLOCK_ENV = "HIL_FAKE_CLOCK_OFFSET_NS"
 HEALTH_PERIOD_S = 0.5
+STOP_LIMIT_S = 5.0  # a loop service still running this long after SIGTERM exits (the runner waits 10 s)
 REFUSAL_EVENT_EVERY_S = 1.0  # invalid_input events per stream at most this often (each refusal is counted)
 REAL_TIME_SWITCH_INTERVAL_S = 0.0002
 
@@ -161,6 +163,7 @@ class Service:
         self.health = HealthCounters()
         self._health_lock = threading.Lock()
         self._event_seq = 0
+        self._exited = threading.Event()  # main_of is about to _exit (the stop limit stands down)
         self._refused: dict[str, int] = {}  # stream -> inputs refused (Service.refuse)
         self._refused_said: dict[str, float] = {}  # stream -> monotonic s of its last invalid_input event
         self._health_seq = 0
@@ -180,10 +183,30 @@ class Service:
             signal.signal(signum, lambda *_: self.shutdown())
 
     def shutdown(self) -> None:
-        """SIGTERM: stop the loop, and wake any wait on a mailbox."""
+        """SIGTERM: stop the loop, and wake any wait on a mailbox. Never blocks the main thread: a lockstep
+        join runs its callback under its lock, and a callback's BLOCK put to a peer that is leaving too can
+        hold that lock for seconds (seen once in 5 suites, mesh layout: the platform killed after 10 s)."""
+        if self.stop.is_set():
+            return
         self.stop.set()
+        threading.Thread(target=self._interrupt_mailboxes, name="shutdown", daemon=True).start()
+        if self.name != "recorder":  # the recorder's file closes in its own time; the others must go
+            threading.Thread(target=self._exit_if_stuck, name="stop-limit", daemon=True).start()
+
+    def _interrupt_mailboxes(self) -> None:
         for box in self.mailboxes:
             box.interrupt("shutdown")
+
+    def _exit_if_stuck(self) -> None:
+        """STOP_LIMIT_S after the stop signal and still here: say where it is stuck, and leave (the runner
+        would SIGKILL it at its own, longer, limit anyway)."""
+        if self._exited.wait(STOP_LIMIT_S):
+            return
+        print(f"{self.name}: not stopped {STOP_LIMIT_S:g} s after the stop signal; exiting (stuck threads below)",
+              file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(0)
 
     def declare_ready(self) -> None:
         t = threading.Thread(target=self._health_loop, name="health", daemon=True)
@@ -402,6 +425,7 @@ def main_of(name: str, description: str, run, *, module: str | None = None, add_
     # Everything is closed (the recorder's file too): skip the interpreter's final teardown, whose
     # garbage collection of the scientific imports alone took 3-4 s on a loaded 2-core host and
     # outlived the runner's stop timeout.
+    service._exited.set()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)

@@ -246,7 +246,7 @@ def lockstep(svc: Service, box: Mailbox, join: TickJoin) -> None:
     n = start.ticks_total
     timeouts = svc.timeouts
     join.open(n)
-    while join.next_tick < n:
+    while join.next_tick < n and not svc.stop.is_set():  # stop: even if no interrupt gets through
         try:
             join.wait_past(n - 1, min(timeouts.input_s, 0.25))
         except LockstepTimeout as exc:

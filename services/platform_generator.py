@@ -132,7 +132,7 @@ def lockstep(svc: Service, box: Mailbox, join: TickJoin, plat: Platform) -> None
     end = max(0, n + 1 - PLATFORM_LEAD)  # measurement k sends state k + LEAD, up to state n
     join.open(end)
     timeouts = svc.timeouts
-    while join.next_tick < end:
+    while join.next_tick < end and not svc.stop.is_set():  # stop: even if no interrupt gets through
         try:
             join.wait_past(end - 1, min(timeouts.clock_s, 0.25))
         except LockstepTimeout as exc:

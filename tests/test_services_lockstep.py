@@ -160,17 +160,19 @@ def test_a_sigterm_to_hil_run_stops_every_service_it_started(tmp_path):
 
 
 def test_every_event_of_a_session_is_in_its_recording_from_each_services_first(tmp_path):
-    """Events put before the recorder's subscription reached a service (its service_started, a scenario
-    injection the platform accepts while starting) are recorded all the same (the recorder asks every
-    publisher's cache for what came before), and nothing is stated lost."""
+    """Events put before the recorder's subscription reached a service (its service_started) are recorded
+    all the same (the recorder asks every publisher's cache for what came before), so are the last ones
+    (the recorder stops after the others), and nothing is stated lost."""
     out = tmp_path / "events.mcap"
-    inject = 'events=[{at_s=0.5, kind="inject", spec={kind="sine", amplitude_m=0.05, frequency_hz=0.6, ramp_s=0.5}}]'
+    inject = 'events=[{at_s=1.0, kind="inject", spec={kind="sine", amplitude_m=0.05, frequency_hz=0.6, ramp_s=1.0}, fade_s=1.0}]'
     code, said, err = run_hil("run", "paper-c", "--mode", "lockstep", "--out", str(out), *SHORT, "--set", inject)
     assert code == 0, said + err
     rec = open_recording(out)
     events = [(e.source, e.kind) for e in rec.stream("hil/local/events")]
     started = {source for source, kind in events if kind == "service_started"}
     assert started == {"recorder", "platform", "plant", "controller"}, events
-    assert ("platform", "inject_accepted") in events, events
+    stopped = {source for source, kind in events if kind == "service_stopped"}
+    assert stopped == {"platform", "plant", "controller"}, events  # the recorder's own is after its file closed
+    assert ("platform", "profile_started") in events, events
     loss = json.loads(rec.metadata["hil.sync"]["loss"])
     assert not loss.get("gaps"), loss

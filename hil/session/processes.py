@@ -201,7 +201,17 @@ def peer_args(loop_link: str, name: str, endpoints: dict[str, str], started: lis
 
 
 def stop_all(children: dict[str, Child], say, order: list[str] | None = None) -> dict[str, int | None]:
+    """Stop the services in `order` (default STOP_ORDER), all but the last in parallel, then the last (the
+    recorder) once they are gone, so that their last events (service_stopped) are in its file."""
     order = [n for n in (order or STOP_ORDER) if n in children]
+    if len(order) > 1 and order[-1] == "recorder":
+        codes = _stop_together(children, order[:-1], say)
+        codes.update(_stop_together(children, order[-1:], say))
+        return codes
+    return _stop_together(children, order, say)
+
+
+def _stop_together(children: dict[str, Child], order: list[str], say) -> dict[str, int | None]:
     for name in order:
         c = children[name]
         if c.process.poll() is None:
@@ -220,4 +230,7 @@ def stop_all(children: dict[str, Child], say, order: list[str] | None = None) ->
             c.process.kill()
             codes[name] = c.process.wait()
             say(f"{name} killed after {STOP_TIMEOUT_S} s")
+        stuck = [line for line in list(c.stderr_tail) if line.startswith(f"{name}: not stopped ")]
+        if stuck:  # it left by its own stop limit (services._shell.STOP_LIMIT_S): said, not hidden
+            say(stuck[0])
     return codes
