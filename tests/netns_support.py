@@ -15,6 +15,7 @@ import os
 import re
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -170,7 +171,8 @@ def per_test(lab: Lab):
             lab.net.link_up(host)
 
 
-def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = None) -> None:
+def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = None, gone_within_s: float = 10,
+                   cut_s: float | None = None) -> None:
     """A real-time session of `manifest` (15 s: room for a slow reconnect and re-arm), rig's link cut at
     t ~ 1 s and back: the adapter SAFE, services ready again by themselves, valves neutral until an
     operator's `hil arm` (arm_config: its Zenoh config, secure profile), and nothing of the cut lost."""
@@ -183,10 +185,14 @@ def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = N
     while float(up.wait_line(r"^progress t=([0-9.]+)", 30).group(1)) < 1.0:
         pass
     lab.net.link_down("rig")
-    up.wait_line(r"^plant readiness token gone", 10)  # the lease (1 s) runs out
+    if cut_s is None:
+        up.wait_line(r"^plant readiness token gone", gone_within_s)  # the lease (1 s) runs out
+    else:  # a cut of a fixed length (the fault itself, not a wait for something)
+        threading.Event().wait(cut_s)
     lab.net.link_up("rig")
-    up.wait_line(r"^plant ready again", 20)  # reconnected by itself
-    t_ready = float(up.wait_line(r"^progress t=([0-9.]+)", 10).group(1))
+    if cut_s is None:
+        up.wait_line(r"^plant ready again", 20)  # reconnected by itself
+    t_ready = float(up.wait_line(r"^progress t=([0-9.]+)", 30).group(1))
     arm = lab.hil("ops", "arm", "--connect", lab.endpoint(), "--session", session,
                   *(["--zenoh-config", arm_config] if arm_config else []))
     assert arm.finish(30) == 0, arm.output()

@@ -40,7 +40,7 @@ def test_varint_matches_protobuf(value):
 @settings(max_examples=60)
 @given(floats, st.integers(0, 2**63), text, st.integers(-(2**62), 2**62), vec(4), vec(4), vec(3), st.booleans(), text)
 def test_plant_state_round_trip(t, seq, boot, pub, q, qd, u, lhv, arm):
-    hdr = codec.header(t, seq, boot, pub)
+    hdr = codec.header(t, seq, boot, pub, "plant/state")
     enc = encoder(PlantState, q=4, qd=4, tool_local=2, tool_global=2, u_applied=3, spool=3, p_piston=3,
                   cylinder_position=3, payload_global=2)
     payload = enc(hdr, q, qd, q[:2], q[2:], u, u, u, u, t, -t, 2 * t, arm, lhv, qd[:2])
@@ -55,7 +55,7 @@ def test_plant_state_round_trip(t, seq, boot, pub, q, qd, u, lhv, arm):
 @settings(max_examples=40)
 @given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text)
 def test_measurement_round_trip(counts, angles, gyro, pressures, legs, arm):
-    payload = codec._plant_measurement(codec.header(0.5, 1, "b", 2), counts, angles, gyro, gyro, angles,
+    payload = codec._plant_measurement(codec.header(0.5, 1, "b", 2, "plant/measurement"), counts, angles, gyro, gyro, angles,
                                        pressures, legs, arm)
     msg = PlantMeasurement.FromString(payload)
     assert tuple(msg.encoder_counts) == counts and tuple(msg.joint_angle) == angles
@@ -64,7 +64,7 @@ def test_measurement_round_trip(counts, angles, gyro, pressures, legs, arm):
 
 
 def test_every_hot_message_decodes_with_the_generated_class():
-    hdr = codec.header(1.25, 7, "boot", 1_797_000_000_000_000_000)
+    hdr = codec.header(1.25, 7, "boot", 1_797_000_000_000_000_000, "x/y")
     cmd = ValveCommand.FromString(codec._valve_command(hdr, (0.1, -0.2, 1.0), 6))
     assert tuple(cmd.u) == (0.1, -0.2, 1.0) and cmd.measurement_seq == 6 and cmd.header.seq == 7
     status = ControllerStatus.FromString(codec._controller_status(
@@ -76,7 +76,7 @@ def test_every_hot_message_decodes_with_the_generated_class():
 
 
 def test_zero_values_are_written_and_read_as_zero():
-    msg = ValveCommand.FromString(codec._valve_command(codec.header(0.0, 0, "", 0), (0.0, 0.0, 0.0), 0))
+    msg = ValveCommand.FromString(codec._valve_command(codec.header(0.0, 0, "", 0, "controller/command"), (0.0, 0.0, 0.0), 0))
     assert tuple(msg.u) == (0.0, 0.0, 0.0) and msg.measurement_seq == 0 and msg.header.boot == ""
 
 
@@ -91,7 +91,7 @@ def test_a_wrong_shape_is_a_programming_error():
 
 
 def test_nan_is_carried_not_hidden():
-    msg = ValveCommand.FromString(codec._valve_command(codec.header(0.0, 0, "", 0), (math.nan, 0.0, 0.0), 0))
+    msg = ValveCommand.FromString(codec._valve_command(codec.header(0.0, 0, "", 0, "controller/command"), (math.nan, 0.0, 0.0), 0))
     assert math.isnan(msg.u[0])
 
 
@@ -99,7 +99,7 @@ def test_nan_is_carried_not_hidden():
 @given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text)
 def test_fixed_reader_gives_the_doubles_the_generated_class_reads(counts, angles, gyro, pressures, legs, arm):
     m = Measurement(0.0, counts, angles, angles[0] * 2, gyro, (gyro, -gyro), pressures, legs, math.nan)
-    payload = codec.plant_measurement(codec.header(gyro, 7, "boot", 123), m, arm)
+    payload = codec.plant_measurement(codec.header(gyro, 7, "boot", 123, "plant/measurement"), m, arm)
     read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
     msg = PlantMeasurement.FromString(payload)
     expected = (*msg.joint_angle, msg.telescope_position, msg.pendulum_gyro_rate, *msg.pendulum_specific_force,
@@ -110,7 +110,7 @@ def test_fixed_reader_gives_the_doubles_the_generated_class_reads(counts, angles
 def test_fixed_reader_refuses_other_layouts():
     read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
     m = Measurement(0.0, (1, 2), (0.1, 0.2), 0.3, 0.4, (0.5, 0.6), (1.0, 2.0, 3.0), (1.0,) * 6, math.nan)
-    payload = codec.plant_measurement(codec.header(0.5, 3, "b", 9), m, "ARMED")
+    payload = codec.plant_measurement(codec.header(0.5, 3, "b", 9, "plant/measurement"), m, "ARMED")
     assert read(payload) is not None
     assert read(PlantMeasurement.FromString(payload).SerializeToString()) is None  # upb's own field order
     assert read(b"") is None and read(payload[:20]) is None

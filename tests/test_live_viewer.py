@@ -80,7 +80,7 @@ def _plant_state_payload(seq: int, t: float, boot: str = "b") -> bytes:
 
     truth = PlantTruth(q=(0.0, 0.0, 0.0, 0.1), qd=(0.0,) * 4, tool_local=(1.0, 1.0), tool_global=(1.0, 1.0),
                        payload_global=(1.0, 0.5), spool=(0.0,) * 3, p_piston=(1e6,) * 3, cylinder_position=(0.1,) * 3)
-    return plant_state(header(t, seq, boot, 0), truth, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), "ARMED", True)
+    return plant_state(header(t, seq, boot, 0, "plant/state"), truth, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), "ARMED", True)
 
 
 def test_logger_decimates_to_its_rate_and_counts_gaps_as_drops(tmp_path):

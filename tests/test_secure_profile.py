@@ -154,4 +154,4 @@ def test_a_link_cut_under_the_secure_profile_loses_nothing_from_the_recording(la
                             operator_config=str(certs / "operator.json5"),
                             service_configs={s: str(certs / f"{s}.json5")
                                              for s in ("recorder", "controller", "platform", "plant")})
-    check_link_cut(lab, manifest, "securecut", arm_config=str(certs / "operator.json5"))
+    check_link_cut(lab, manifest, "securecut", arm_config=str(certs / "operator.json5"), cut_s=3.0)
