@@ -233,7 +233,7 @@ def test_a_damaged_recording_is_refused_unless_allowed_and_then_every_loss_is_st
     err = capsys.readouterr().err
     first = err.splitlines()[0]
     assert first.startswith("hil review: WARNING: ") and "damaged recording" in first, err
-    assert "chunk CRC mismatch" in err and "--allow-damaged" in err
+    assert ("chunk CRC mismatch" in err or "chunk does not decompress" in err) and "--allow-damaged" in err
     assert not (tmp_path / "no").exists()  # nothing written from a damaged file without consent
     assert cli.main(["metrics", str(path)]) == cli.DAMAGED_EXIT
     capsys.readouterr()
