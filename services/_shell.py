@@ -23,11 +23,12 @@ import uuid
 from dataclasses import dataclass, field
 
 from hil.messages import codec
-from hil.messages.heave_hil_pb2 import Header, HeaderOnly, Health, ValveCommand
+from hil.messages.heave_hil_pb2 import Header, HeaderOnly, Health, SessionStart, ValveCommand
 from hil.plant.faults import StreamFaults, describe_stream_fault
 from hil.scenario import events
 from hil.scenario.build import SessionSetup, build
 from hil.scenario.schema import EventSpec, load_scenario
+from hil.messages.throttle import EventThrottle
 from hil.session.heartbeat import preparing
 from hil.session.scheduling import AUTO_CPU, default_cpus
 from hil.session.lockstep import Timeouts
@@ -165,6 +166,7 @@ class Service:
         self._event_seq = 0
         self._exited = threading.Event()  # main_of is about to _exit (the stop limit stands down)
         self._refused: dict[str, int] = {}  # stream -> inputs refused (Service.refuse)
+        self._throttle = EventThrottle()  # invalid_input events: one per second of session time
         self._refused_said: dict[str, float] = {}  # stream -> monotonic s of its last invalid_input event
         self._health_seq = 0
         self.now_s = 0.0  # session time of the loop (for headers of health/events)
@@ -255,6 +257,8 @@ class Service:
         return Header(t=t_s, seq=seq, boot=self.boot, publish_time_ns=self.clock_ns(), stream=stream)
 
     def event(self, kind: str, detail: str, t_s: float | None = None) -> None:
+        if not self._throttle.admit(kind, self.now_s if t_s is None else t_s):  # a flood: counted, not said
+            return
         self._events_pub.put(self.event_payload(kind, detail, t_s))
         log.info("%s event %s: %s", self.name, kind, detail)
 
@@ -337,6 +341,16 @@ class Service:
             msg.rate_hz = (len(starts) - 1) / (starts[-1] - starts[0]) if starts[-1] > starts[0] else 0.0
         msg.overruns, msg.rejected_inputs, msg.seq_gaps, msg.drops = counters
         self._health_pub.put(msg.SerializeToString())
+
+
+def on_start(svc: Service, r, take) -> None:
+    """The runner's session start as an input takes it (hil.messages.codec.message_in), else refused."""
+    try:
+        msg = codec.message_in(r.payload, "runner/start", SessionStart)
+    except codec.BadInput as exc:
+        svc.refuse("runner/start", str(exc))
+        return
+    take(msg)
 
 
 class FaultyPublisher:

@@ -202,7 +202,11 @@ def run(svc: Service) -> None:
             latest[int(round(msg.header.t / svc.period_s))] = msg
 
     def on_tick(r) -> None:
-        tick = Tick.FromString(r.payload)
+        try:
+            tick = codec.message_in(r.payload, "lockstep/tick", Tick)
+        except codec.BadInput as exc:
+            svc.refuse("lockstep/tick", str(exc))
+            return
         if tick.phase == PHASE_START:
             box.put("start", tick)
         else:

@@ -13,7 +13,7 @@ import time
 
 import platform_motion as pm
 from hil.messages import codec
-from hil.messages.heave_hil_pb2 import HeaderOnly, SessionStart, Tick
+from hil.messages.heave_hil_pb2 import HeaderOnly, Tick
 from hil.session.lockstep import (
     PHASE_START,
     PLATFORM_LEAD,
@@ -29,7 +29,7 @@ from hil.session.lockstep import (
 from hil.transport import keys
 from services import platform_output
 from services._inject import Injections
-from services._shell import SeqTracker, Service, main_of
+from services._shell import SeqTracker, Service, main_of, on_start
 
 NAME = "platform"
 PHASE_PERIODS = 0.5  # real-time: state k+1 goes out at t_k + this many periods
@@ -74,7 +74,11 @@ def run(svc: Service) -> None:
             join.put(("measurement", h.seq), h)
 
     def on_tick(r) -> None:
-        tick = Tick.FromString(r.payload)
+        try:
+            tick = codec.message_in(r.payload, "lockstep/tick", Tick)
+        except codec.BadInput as exc:
+            svc.refuse("lockstep/tick", str(exc))
+            return
         if tick.phase == PHASE_START:
             box.put("start", tick)
         else:
@@ -87,9 +91,9 @@ def run(svc: Service) -> None:
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     node.queryable(node.key("inject"), plat.injections.on_query)
     if svc.time_mode == "real-time":
-        node.subscribe(node.key("start", "runner"), lambda r: box.put("session_start", SessionStart.FromString(r.payload)))
+        node.subscribe(node.key("start", "runner"), lambda r: on_start(svc, r, lambda m: box.put("session_start", m)))
         if hardware is not None:
-            node.subscribe(node.key("start", "runner"), lambda r: hardware.on_start(SessionStart.FromString(r.payload).t0_ns))
+            node.subscribe(node.key("start", "runner"), lambda r: on_start(svc, r, lambda m: hardware.on_start(m.t0_ns)))
     if hardware is not None and not hardware.open():  # ready means the platform controller answers
         raise SystemExit(1)
     svc.declare_ready()

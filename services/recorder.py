@@ -28,6 +28,7 @@ import os
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from hil.messages.heave_hil_pb2 import (
     HeaderOnly,
     RecorderStatus,
     RecordingLoss,
+    RejectedInput,
     SessionStart,
 )
 from hil.recording.clock_table import ClockTable, RoundResult
@@ -108,6 +110,11 @@ class Recorder:
         self.meta["recorder"] = "services.recorder"
         self.mcap.add_metadata(METADATA_NAME, self.meta)
         self.headerless = {keys.topic(s, name) for name in NO_HEADER}
+        self.stream_of = {}  # key -> the stream its header must name ("<service>/<stream>"), filled as keys come
+        self.prefix_len = len(keys.session_prefix(s)) + 1
+        self.rejected_topic = keys.key(s, NAME, "rejected")
+        self._rejected_seq = 0
+        self._refusals: deque[str] = deque()  # refusals to say once the lock is released (on_sample)
         self.events_topic = keys.events_key(s)
         self.lock = threading.Lock()
         self.progress: dict[str, list[int]] = {}
@@ -139,6 +146,11 @@ class Recorder:
 
     # -- samples (Zenoh's threads) ------------------------------------------------------------
     def on_sample(self, r) -> None:
+        self._on_sample(r)
+        while self._refusals:  # said outside the lock: the event may come straight back to on_sample
+            self.svc.refuse("recorded streams", self._refusals.popleft())
+
+    def _on_sample(self, r) -> None:
         key, payload = r.key, r.payload
         with self.lock:
             if self.mcap.closed:  # after the session's end (a late health or status): not part of it
@@ -148,17 +160,28 @@ class Recorder:
             if not self.channel_for(key):
                 self.svc.count("drops")
                 return
-            if key == self.start_topic:
-                self.t0_ns = SessionStart.FromString(payload).t0_ns
             if key in self.headerless:
+                try:
+                    self.types[key].FromString(payload)  # a Foxglove schema: its bytes must parse
+                except Exception as exc:  # protobuf's DecodeError
+                    self._reject(key, payload, r.receive_time_ns, f"not a {self.types[key].DESCRIPTOR.full_name}: {exc}")
+                    return
                 self._write(key, payload, r.receive_time_ns, r.receive_time_ns, 0, 0)
                 return
             try:
                 header = header_of(payload)
-            except Exception:
-                self.svc.count("rejected_inputs")
-                self._write(key, payload, r.receive_time_ns, r.receive_time_ns, 0, 0)
+            except Exception as exc:  # no header of ours parses: not this stream's
+                self._reject(key, payload, r.receive_time_ns, f"no header parses: {exc}")
                 return
+            stream = self.stream_of.get(key)
+            if stream is None:
+                stream = self.stream_of[key] = key[self.prefix_len:]
+            if header.stream != stream:  # another stream's message, or a sender without stream names
+                named = f"names stream {header.stream!r}" if header.stream else "names no stream"
+                self._reject(key, payload, r.receive_time_ns, f"its header {named}")
+                return
+            if key == self.start_topic:
+                self.t0_ns = SessionStart.FromString(payload).t0_ns
             boot, seq = header.boot, header.seq  # each upb field read builds an object: read once
             if self.skip and (key, seq) in self.skip:
                 self.skip.discard((key, seq))
@@ -181,6 +204,16 @@ class Recorder:
                 self.uncorrected[boot] = self.uncorrected.get(boot, 0) + 1
                 offset = 0
             self._write(key, payload, r.receive_time_ns, publish_ns, seq, offset)
+
+    def _reject(self, key: str, payload: bytes, receive_ns: int, why: str) -> None:
+        """Under self.lock: kept apart, verbatim (recorder/rejected), never in the stream's own channel, so
+        the stream holds only its own messages and every reader decodes it; counted and said (rate-limited)."""
+        msg = RejectedInput(key=key, why=why, payload=payload, receive_time_ns=receive_ns)
+        msg.header.ParseFromString(self.svc.header(self.session_time_s(), self._rejected_seq, "recorder/rejected"))
+        self._rejected_seq += 1
+        self.mcap.write_trusted(self.channel_ids[self.rejected_topic], msg.SerializeToString(), receive_ns, receive_ns,
+                                self._rejected_seq - 1)
+        self._refusals.append(f"{key}: {why}")
 
     def on_miss(self, count: int) -> None:
         with self.lock:

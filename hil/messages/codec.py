@@ -205,6 +205,16 @@ def platform_in(payload: bytes, stream: str = "platform/state") -> PlatformState
     return msg
 
 
+def message_in(payload: bytes, stream: str, cls):
+    """A session-control message (a Tick, a SessionStart) as an input takes it: its header names `stream`
+    and it parses as `cls`; BadInput otherwise."""
+    check_stream(payload, stream)
+    try:
+        return cls.FromString(payload)
+    except Exception as exc:  # protobuf's DecodeError
+        raise BadInput(f"not a {cls.DESCRIPTOR.full_name}: {exc}") from None
+
+
 def measurement_in(payload: bytes) -> PlantMeasurement:
     """A plant measurement as the controller takes it: its header names plant/measurement; BadInput else
     (its values are the estimator's to judge, as a real sensor's would be)."""

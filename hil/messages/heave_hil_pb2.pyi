@@ -346,6 +346,20 @@ class ClockDiagnostic(_message.Message):
     alarm: bool
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., host: _Optional[str] = ..., boot: _Optional[str] = ..., offset_ns: _Optional[int] = ..., rtt_ns: _Optional[int] = ..., uncertainty_ns: _Optional[int] = ..., round_offset_ns: _Optional[int] = ..., round_rtt_ns: _Optional[int] = ..., window_samples: _Optional[int] = ..., alarm: _Optional[bool] = ...) -> None: ...
 
+class RejectedInput(_message.Message):
+    __slots__ = ("header", "key", "why", "payload", "receive_time_ns")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    KEY_FIELD_NUMBER: _ClassVar[int]
+    WHY_FIELD_NUMBER: _ClassVar[int]
+    PAYLOAD_FIELD_NUMBER: _ClassVar[int]
+    RECEIVE_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    key: str
+    why: str
+    payload: bytes
+    receive_time_ns: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., key: _Optional[str] = ..., why: _Optional[str] = ..., payload: _Optional[bytes] = ..., receive_time_ns: _Optional[int] = ...) -> None: ...
+
 class RecordingLoss(_message.Message):
     __slots__ = ("header", "topic", "boot", "first_seq", "last_seq", "count", "after_t", "before_t")
     HEADER_FIELD_NUMBER: _ClassVar[int]

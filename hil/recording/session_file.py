@@ -14,6 +14,7 @@ import uuid
 from pathlib import Path
 
 from hil.messages import SCHEMA_VERSION, codec
+from hil.messages.throttle import EventThrottle
 from hil.recording.offload import RecorderProcess
 from hil.recording.writer import McapRecorder
 from hil.transport import keys
@@ -72,6 +73,7 @@ class McapSink:
             self.recorder.add_channel(tp, keys.message_class(keys.by_name(name)))
         self.recorder.add_metadata(METADATA_NAME, session_metadata(config, mode))
         self._next_event_seq = 0  # events/ seq: after the ones written with an explicit seq
+        self._throttles: dict[str, EventThrottle] = {}  # per source, as each service throttles its own
 
     def stamp(self, t_s: float) -> int:
         return self.epoch_ns + int(round(t_s * 1e9))
@@ -99,6 +101,8 @@ class McapSink:
             self.event(p.t_s, self._next_event_seq, "plant", ev.kind, ev.detail)
 
     def event(self, t_s: float, seq: int, source: str, kind: str, detail: str) -> None:
+        if not self._throttles.setdefault(source, EventThrottle()).admit(kind, t_s):  # as the services do
+            return
         self._next_event_seq = max(self._next_event_seq, seq + 1)
         t_ns = self.stamp(t_s)
         self.recorder.write(self.topics["events"], codec.event(codec.header(t_s, seq, self.boot, t_ns, "events"), source, kind, detail),

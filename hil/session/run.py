@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hil.messages import codec
 from hil.messages.heave_hil_pb2 import (
     ArmReply,
     ArmRequest,
@@ -233,14 +234,24 @@ def open_runner_node(session: str, endpoints: ZenohEndpoints, mode: str, inbox, 
                           lambda k: inbox.put(("gone", keys.service_of_liveliness_key(k))))
 
     def on_event(r) -> None:
-        ev = Event.FromString(r.payload)
+        try:
+            ev = codec.message_in(r.payload, "events", Event)
+        except codec.BadInput as exc:  # not an event of the session's services: refused, never shown as one
+            inbox.put(("refused", f"events: {exc}"))
+            return
         inbox.put(("event", (ev.source, ev.kind, ev.detail)))
 
     def on_tick(r) -> None:
-        inbox.put(("tick", Tick.FromString(r.payload)))
+        try:
+            inbox.put(("tick", codec.message_in(r.payload, "lockstep/tick", Tick)))
+        except codec.BadInput as exc:  # another stream's message, or bytes of none: never the session's end
+            inbox.put(("refused", f"lockstep/tick: {exc}"))  # said once, counted (drive_run)
 
     def on_health(r) -> None:
-        h = Health.FromString(r.payload)
+        try:
+            h = codec.message_in(r.payload, "plant/health", Health)
+        except codec.BadInput:  # progress lines are a courtesy: a bad one is just not shown
+            return
         if h.service == "plant":
             say(f"progress t={h.header.t:.3f}")
 
@@ -344,7 +355,8 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
     if mode == "real-time":  # one session time for every service: wall time since t0
         t0_ns = time.time_ns() + int(START_LEAD_S * 1e9)
         start_pub = node.publisher(node.key("start", "runner"))
-        start_pub.put(SessionStart(header={"t": 0.0, "seq": 0, "boot": "runner", "publish_time_ns": time.time_ns()},
+        start_pub.put(SessionStart(header={"t": 0.0, "seq": 0, "boot": "runner", "publish_time_ns": time.time_ns(),
+                                           "stream": "runner/start"},
                                    t0_ns=t0_ns, periods_total=n, mode=mode).SerializeToString())
         say(f"session start t0_ns={t0_ns}")
         # Arm a running loop, as an operator would: start-up transients of the first periods
@@ -352,12 +364,14 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
         threading.Event().wait(max(0.0, (t0_ns - time.time_ns()) / 1e9 + ARM_AFTER_S))
         _arm(node, arm, say)
     if mode == "lockstep":
-        tick_pub.put(Tick(header={"t": 0.0, "seq": 0, "boot": "runner", "publish_time_ns": time.time_ns()},
+        tick_pub.put(Tick(header={"t": 0.0, "seq": 0, "boot": "runner", "publish_time_ns": time.time_ns(),
+                                  "stream": "lockstep/tick"},
                           tick=0, ticks_total=n, phase=PHASE_START).SerializeToString())
     say(f"running {n} ticks ({mode})")
     deadline = time.monotonic() + limit
     grace_until = None  # after a failure: time for the adapter to go SAFE and end the run itself
     deferred: list[str] = []  # failures that do not end the run (a recording failure under "continue")
+    refused = 0  # messages on lockstep/tick that were not ticks
     finished = False
     while not finished:
         check()
@@ -385,6 +399,13 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
                     break
                 deferred.append(f"recording failed: {item[2]}")  # fails the session, but does not end it
                 say(f"recording failed: {item[2]}; running on unrecorded (recording.on_failure = \"continue\")")
+        elif kind == "tick" and item.phase in (PHASE_DONE, PHASE_ABORTED) and not (
+                item.ticks_total == n and item.tick <= n):  # not this run's end: said, and ignored
+            say(f"ignored a {item.phase} tick that is not this run's: tick {item.tick} of {item.ticks_total}")
+        elif kind == "refused":
+            refused += 1
+            if refused == 1:  # a flood is said once and counted
+                say(f"refused {item} (further ones counted)")
         elif kind == "tick" and item.phase in (PHASE_DONE, PHASE_ABORTED):
             wall_s = time.perf_counter() - start_wall
             ticks_done = item.tick
@@ -398,6 +419,8 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
     if not wall_s:
         wall_s = time.perf_counter() - start_wall
     failures.extend(deferred)
+    if refused > 1:
+        say(f"refused {refused} messages on lockstep/tick in all")
     return ticks_done, wall_s
 
 

@@ -177,6 +177,10 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("recorder", "loss", "heave_hil.RecordingLoss", None, False,
                description="samples the recorder could not recover after a link cut: stream, sender run, seq "
                            "interval, count and the session times around it"),
+    StreamSpec("recorder", "rejected", "heave_hil.RejectedInput", None, False,
+               description="what arrived on a recorded key without being that stream's (its header names another "
+                           "stream, or its bytes do not parse): kept apart, verbatim, with why; written by the "
+                           "recorder itself"),
     StreamSpec("lockstep", "tick", "heave_hil.Tick", None, True,
                description="lockstep mode only: the session clock steps every participant"),
     StreamSpec("viz", "platform", "foxglove.FrameTransform", 20.0, False,

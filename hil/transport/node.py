@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import os
 import socket
 import threading
 import time
@@ -37,6 +38,7 @@ from hil.transport.config import ZenohEndpoints, make_zenoh_config
 from hil.transport.qos import TIME_MODES, TimeMode, publisher_qos
 
 log = logging.getLogger(__name__)
+CALLBACK_ERRORS_SAID = 10  # a failing callback is said this often, then only counted (callback_errors)
 
 
 class NodeError(RuntimeError):
@@ -389,8 +391,12 @@ class Node:
         def guarded(item: Any) -> None:
             try:
                 callback(item)
-            except Exception:
+            except Exception as exc:  # one line (HIL_TRACEBACK=1: where), counted; never the receiving thread's end
                 self.callback_errors += 1
-                log.exception("%s/%s: callback %r failed", self.session_name, self.service, callback)
+                if os.environ.get("HIL_TRACEBACK"):
+                    log.exception("%s/%s: callback %r failed", self.session_name, self.service, callback)
+                elif self.callback_errors <= CALLBACK_ERRORS_SAID:
+                    log.error("%s/%s: callback %s failed: %s: %s", self.session_name, self.service,
+                              getattr(callback, "__qualname__", callback), type(exc).__name__, exc)
 
         return guarded

@@ -260,7 +260,10 @@ def run(svc) -> None:
     node.subscribe(node.key("command", CONTROLLER), plant.on_command)
 
     def on_start(r) -> None:
-        plant.t0_ns = SessionStart.FromString(r.payload).t0_ns
+        try:
+            plant.t0_ns = codec.message_in(r.payload, "runner/start", SessionStart).t0_ns
+        except codec.BadInput as exc:
+            svc.refuse("runner/start", str(exc))
 
     node.subscribe(node.key("start", "runner"), on_start)
     node.queryable(node.key("arm"), plant.on_arm)

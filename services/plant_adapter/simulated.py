@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import crane_controller  # noqa: F401  (the controller's package must import cleanly here too)
 from hil.messages import codec
-from hil.messages.heave_hil_pb2 import LoopTiming, PlatformState, SessionStart, Tick
+from hil.messages.heave_hil_pb2 import LoopTiming, PlatformState, Tick
 from hil.plant import model as plant_model
 from hil.plant.faults import sensor_fault_events
 from hil.safety import state_machine as safety
@@ -48,7 +48,7 @@ from hil.sim.loop import (
     warm_plant,
 )
 from hil.transport import keys
-from services._shell import SeqTracker, Service
+from services._shell import SeqTracker, Service, on_start
 from services.plant_adapter import arm_query
 
 NAME = "plant"
@@ -202,7 +202,11 @@ def run(svc: Service) -> None:
         inputs.put(("platform", msg.header.seq), msg)
 
     def on_tick(r) -> None:
-        tick = Tick.FromString(r.payload)
+        try:
+            tick = codec.message_in(r.payload, "lockstep/tick", Tick)
+        except codec.BadInput as exc:
+            svc.refuse("lockstep/tick", str(exc))
+            return
         if tick.phase == PHASE_START:
             box.put("start", tick)
 
@@ -224,7 +228,7 @@ def run(svc: Service) -> None:
     node.subscribe(node.key("state", "platform"), on_platform, direct=True)
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     if svc.time_mode == "real-time":
-        node.subscribe(node.key("start", "runner"), lambda r: box.put("session_start", SessionStart.FromString(r.payload)))
+        node.subscribe(node.key("start", "runner"), lambda r: on_start(svc, r, lambda m: box.put("session_start", m)))
     node.queryable(node.key("arm"), plant.on_arm)
     node.liveliness_watch(keys.liveliness_key(svc.session, CONTROLLER), on_join, on_leave)
     with preparing(NAME, "compiling the plant's kernels"):  # lockstep too: a first call loading numba's cache
