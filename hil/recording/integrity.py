@@ -576,9 +576,8 @@ def _reconcile(buf: memoryview, index: _Index, result: Integrity) -> None:
             candidates.pop(0)
             kept.append(span)
         else:
-            result.damage.append(Damage(span.offset, span.length, "an intact chunk not in the file's chunk index "
-                                        "(a duplicate, or spliced in from another file): dropped",
-                                        span.start_ns, span.end_ns, intact=True))
+            result.damage.append(_dropped(span, "an intact chunk not in the file's chunk index (a duplicate, or "
+                                                "spliced in from another file)"))
     result.chunks = kept
     missing = [e for entries in listed.values() for e in entries]
     damaged_at = {d.offset: i for i, d in enumerate(result.damage) if not d.intact}
@@ -643,6 +642,11 @@ def _note_index(result: Integrity, i: int, channel_id: int, times: list[int]) ->
     result.damage[i] = Damage(d.offset, d.length, d.reason, d.start_ns, d.end_ns, (*d.lost, lost), d.intact)
 
 
+def _dropped(span: ChunkSpan, why: str) -> Damage:
+    """An intact chunk that is not this file's: dropped, and said why (it loses nothing of the file)."""
+    return Damage(span.offset, span.length, f"{why}: dropped", span.start_ns, span.end_ns, intact=True)
+
+
 def _drop_duplicates(result: Integrity) -> None:
     """Without an index: a chunk equal in header and CRC to an earlier one is a duplicate."""
     seen: set[tuple] = set()
@@ -650,8 +654,7 @@ def _drop_duplicates(result: Integrity) -> None:
     for span in result.chunks:
         key = (*span.key(), span.uncompressed_crc)
         if key in seen:
-            result.damage.append(Damage(span.offset, span.length, "a duplicate of an earlier chunk: dropped",
-                                        span.start_ns, span.end_ns, intact=True))
+            result.damage.append(_dropped(span, "a duplicate of an earlier chunk"))
             continue
         seen.add(key)
         kept.append(span)
@@ -682,9 +685,8 @@ def _drop_out_of_order(result: Integrity) -> None:
         if low <= span.start_ns <= high:
             kept.append(span)
         else:
-            result.damage.append(Damage(span.offset, span.length, "an intact chunk far out of the file's time "
-                                        "order (spliced in from another file): dropped",
-                                        span.start_ns, span.end_ns, intact=True))
+            result.damage.append(_dropped(span, "an intact chunk far out of the file's time order (spliced in "
+                                                "from another file)"))
     result.chunks = kept
 
 
