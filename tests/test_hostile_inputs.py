@@ -93,11 +93,12 @@ def test_hostile_payloads_on_every_input_crash_nothing_and_are_never_applied(tmp
         got = rec.stream(f"hil/{SESSION}/{stream}")
         own = sorted(int(q) for q, b in zip(got["header.seq"], got["header.boot"]) if b != "intruder")
         assert own == list(range(len(own))) and len(own) > 1000, stream
-    # Refusals are counted in health and said at most ~once a second per stream.
+    # Refusals are counted in health, and said in a bounded number of events.
     health = rec.stream(f"hil/{SESSION}/plant/health")
     assert int(max(health["rejected_inputs"])) > 0
     refusals = [e for e in rec.stream(f"hil/{SESSION}/events") if e.kind == "invalid_input"]
-    assert refusals and len(refusals) <= 40, [e.detail for e in refusals]
+    # (hil.messages.throttle: a burst of 5 per service, then one per second of session time)
+    assert refusals and len(refusals) <= 4 * (5 + 6), [e.detail for e in refusals]
     # What the recorder refused is kept apart, and the independent reader decodes every message.
     assert len(rec.stream(f"hil/{SESSION}/recorder/rejected")) > 0
     with open(out, "rb") as f:

@@ -163,3 +163,12 @@ def test_a_header_prefix_and_a_stream_field_are_the_whole_header():
         assert codec.header_prefix(0.25, 3, "boot", 99) + codec.stream_field(stream) == codec.header(
             0.25, 3, "boot", 99, stream)
     assert messages.Header.FromString(codec.header(0.25, 3, "boot", 99, "events")).stream == "events"
+
+
+def test_the_event_throttle_lets_a_burst_out_then_one_per_second_of_session_time():
+    from hil.messages.throttle import EventThrottle
+
+    th = EventThrottle(every_s=1.0, burst=3)
+    said = [t for t in (0.0, 0.1, 0.2, 0.3, 0.4, 1.0, 1.3, 2.5, 2.6) if th.admit("invalid_input", t)]
+    assert said == [0.0, 0.1, 0.2, 1.0, 2.5]  # 3 at once, then one token per second
+    assert th.held == 4 and all(th.admit("safe_entered", 0.0) for _ in range(10))  # other kinds: never held
