@@ -14,6 +14,7 @@ import pytest
 
 from hil.messages import PlantState, make_header
 from hil.recording import McapRecorder, open_recording
+from test_recording import FakeClock
 
 TOPIC = "hil/local/plant/state"
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="mounting a small tmpfs needs root")
@@ -30,14 +31,6 @@ def small_disk(tmp_path, size_kib: int):
         subprocess.run(["umount", "-l", str(where)], check=False)
 
 
-class Clock:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-
 def state(i: int) -> bytes:
     return PlantState(header=make_header(i * 0.005, i, "b", 1_000 + i), q=[i * 1e-3] * 4, qd=[0.1] * 4,
                       tool_local=[1.0, 2.0], u_applied=[0.0] * 3).SerializeToString()
@@ -46,7 +39,7 @@ def state(i: int) -> bytes:
 def test_a_full_disk_ends_the_file_at_its_last_whole_chunk_and_loses_nothing_written(tmp_path):
     with small_disk(tmp_path, 256) as disk:
         path = disk / "full.mcap"
-        clock = Clock()
+        clock = FakeClock()
         rec = McapRecorder(path, clock=clock, compression="none", validate_payloads=False)
         rec.add_channel(TOPIC, PlantState)
         flushed = 0  # messages written before the last flush that succeeded
@@ -71,7 +64,7 @@ def test_a_full_disk_ends_the_file_at_its_last_whole_chunk_and_loses_nothing_wri
 
 
 def test_a_removed_file_is_a_failure_not_a_silent_write_into_nowhere(tmp_path):
-    clock = Clock()
+    clock = FakeClock()
     path = tmp_path / "gone.mcap"
     rec = McapRecorder(path, clock=clock, validate_payloads=False)
     rec.add_channel(TOPIC, PlantState)

@@ -41,6 +41,7 @@ _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start ns, message end ns, uncompressed size, uncompressed crc
 _MESSAGE_FIXED = 22  # channel id u16, sequence u32, log time u64, publish time u64
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, summary crc
+FOOTER_SIZE = _FOOTER.size  # the whole footer record, before the closing magic
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from hil.messages import UnknownMessageType, file_descriptor_set, message_class_by_name
 from hil.recording.integrity import MAGIC as MCAP_MAGIC
-from hil.recording.integrity import ChunkSpan, Integrity, chunk_records, verify
+from hil.recording.integrity import FOOTER_SIZE, ChunkSpan, Integrity, chunk_records, verify
 
 _MAX_NESTING = 4  # flatten nested messages this deep ("a.b.c.d"); deeper stays objects
 
@@ -316,7 +316,7 @@ class Recording:
         """The summary's schema and channel records, where its CRC verified (they repeat the chunks')."""
         if self.integrity.summary_at is None:
             return []
-        out, pos, end = [], self.integrity.summary_at, len(self._data) - len(MCAP_MAGIC) - 29  # up to the footer
+        out, pos, end = [], self.integrity.summary_at, len(self._data) - len(MCAP_MAGIC) - FOOTER_SIZE  # up to the footer
         while pos + 9 <= end:
             opcode, length = _RECORD_PREFIX.unpack_from(self._data, pos)
             if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
