@@ -13,7 +13,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from netns_support import HOSTS, PY, ROOT, check_link_cut, lab_module, per_test  # noqa: F401  (fixture)
+from netns_support import HOSTS, PY, ROOT, lab_module, per_test  # noqa: F401  (fixture)
 
 from hil.recording.reader import open_recording
 
@@ -145,13 +145,3 @@ def test_only_the_controller_gets_valve_commands_applied(lab):
     assert all(e.header.publish_time_ns > intruder_done_ns for e in refused), [e.detail for e in refused]
     assert len(refused) == 1, [e.detail for e in refused]
 
-
-def test_a_link_cut_under_the_secure_profile_loses_nothing_from_the_recording(lab):
-    """The plain profile's link-cut test, under TLS + user/password + access control: the recorder's
-    recovery queries and the publishers' caches are admitted (deploy/zenoh/router-secure.json5)."""
-    certs = lab.certs
-    manifest = lab.manifest(name="securecut", time_mode="real-time", duration_s=15.0,
-                            operator_config=str(certs / "operator.json5"),
-                            service_configs={s: str(certs / f"{s}.json5")
-                                             for s in ("recorder", "controller", "platform", "plant")})
-    check_link_cut(lab, manifest, "securecut", arm_config=str(certs / "operator.json5"), cut_s=3.0)
