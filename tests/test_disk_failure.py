@@ -1,20 +1,30 @@
 """A full, failing or vanished disk: the file keeps what was written and reads back up to the failure, the
-recorder says so, and a session ends in order (adapter DISARMED, not SAFE) with a non-zero exit.
+recorder says so, and a session ends in order with a non-zero exit: in real time the platform ramps to
+neutral with the adapter still armed, then the adapter is DISARMED (never SAFE); in lockstep it is
+disarmed at the current tick.
 
-The full disk is a small tmpfs mounted by the test (root only, as CI runs)."""
+The full disk is a small tmpfs mounted by the test (root only, as CI runs). What happens after the failure
+is not in the file, so the real-time test watches it live, through a client of the session's router."""
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import subprocess
 import sys
 import uuid
 
 import pytest
+import zenoh
+from test_realtime_support import (
+    SESSION,
+    sessions,  # noqa: F401  (fixture)
+)
+from test_recording import FakeClock
 
 from hil.messages import PlantState, make_header
 from hil.recording import McapRecorder, open_recording
-from test_recording import FakeClock
+from hil.transport.config import ZenohEndpoints, make_zenoh_config
 
 TOPIC = "hil/local/plant/state"
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="mounting a small tmpfs needs root")
@@ -87,10 +97,68 @@ def test_a_session_whose_disk_fills_ends_in_order_and_exits_non_zero(tmp_path):
                               "--out", str(out)], capture_output=True, text=True, timeout=300)
         said = run.stdout + run.stderr
         assert run.returncode == 1, said
-        assert "recording failed: " in said and "ENOSPC" in said and "ending the session" in said, said
-        assert "disarm: " in said, said  # the adapter was disarmed (not SAFE) before the services stopped
-        assert "Traceback" not in said
+        assert "recording failed: " in said and "ENOSPC" in said and "ending the session in order" in said, said
+        assert "disarming at the current tick, no ramp" in said, said  # lockstep: nothing physical to ramp
+        assert "disarm: " in said and "adapter disarmed: operator disarm from ARMED" in said, said  # not SAFE
+        assert "safe_entered" not in said and "Traceback" not in said, said
         back = open_recording(out)
         assert back.truncated and not back.damaged, back.damage_lines()
         seqs = list(back.stream(TOPIC)["header.seq"])
         assert seqs and seqs == list(range(len(seqs)))  # what was written reads back, without a hole
+
+
+class PlantStates:
+    """plant/state as the session publishes it: (session time, platform heave, arm state), from a client of
+    the session's router (the recording has failed: what follows is not in the file)."""
+
+    def __init__(self, endpoint: str):
+        self.session = zenoh.open(make_zenoh_config(ZenohEndpoints(mode="client", connect=(endpoint,))))
+        self.seen: list[tuple[float, float, str]] = []
+        self._sub = self.session.declare_subscriber(f"hil/{SESSION}/plant/state", self._on)
+
+    def _on(self, sample) -> None:
+        st = PlantState.FromString(sample.payload.to_bytes())
+        self.seen.append((st.header.t, st.heave, st.arm_state))
+
+    def close(self) -> None:
+        del self._sub
+        self.session.close()
+
+
+def test_a_real_time_session_whose_disk_fills_ramps_the_platform_to_neutral_armed_then_disarms(
+        tmp_path, free_port, sessions):  # noqa: F811  (fixture)
+    with small_disk(tmp_path, 512) as disk:  # fills a few seconds in: the platform is heaving by then
+        s = sessions(free_port(), disk / "session.mcap", duration_s=20.0)
+        events = s.open_events()
+        plant = PlantStates(s.endpoint)
+        try:
+            failed = events.wait("recorder", "recording_failed", 60)
+            ramp = s.wait_line(r"^platform: ramp to neutral from t = ([0-9.]+) s, cross-fade over ([0-9.]+) s", 30)
+            end_t = float(ramp.group(1)) + float(ramp.group(2))
+            s.wait_line(r"^platform at neutral: heave [+-]0\.0000 m at t = ", 30)
+            s.wait_line(r"^disarm: ", 10)
+            disarmed = events.wait("plant", "disarmed", 10)
+            code = s.finish(60)
+        finally:
+            plant.close()
+            events.close()
+    said = "".join(s.stdout) + s.stderr
+    safe = [e.detail for e in events.seen if e.source == "plant" and e.kind == "safe_entered"]
+    if safe and all(d.startswith("stale_command") for d in safe):
+        pytest.skip(f"the host stalled the loop for > 3 periods; the deadman went SAFE: {safe}")
+    assert not safe, said
+    assert code == 1 and "ENOSPC" in failed.detail, said
+    assert "adapter disarmed: operator disarm from ARMED" in said and "Traceback" not in said, said
+    assert "hil run: FAILED: recording failed: " in said, said
+    assert disarmed.header.t >= end_t - 1e-6, (disarmed.header.t, end_t)  # not before the ramp's end
+    states = sorted(plant.seen)
+    assert "SAFE" not in {arm for _t, _h, arm in states}, said
+    after = [st for st in states if st[0] >= failed.header.t]
+    first_off = next(i for i, st in enumerate(after) if st[2] == "DISARMED")
+    ramp_states = after[:first_off]  # from the failure up to the disarm: armed all through, compensating
+    assert ramp_states and all(arm == "ARMED" for _t, _h, arm in ramp_states), said
+    assert ramp_states[-1][0] >= end_t - 0.05 and after[first_off][0] >= end_t - 1e-6  # armed until the end
+    heave = [h for _t, h, _arm in ramp_states]
+    assert max(abs(h) for h in heave) > 0.01  # the platform was still heaving after the failure
+    assert max(abs(b - a) for a, b in itertools.pairwise(heave)) < 0.01  # a ramp, not a step (< 10 mm a period)
+    assert abs(after[first_off][1]) < 1e-9  # at neutral when the adapter is disarmed

@@ -24,6 +24,26 @@ from hil.messages.heave_hil_pb2 import InjectReply, InjectRequest
 from hil.transport import keys
 
 EXIT_BAD_INPUT = 2
+# Waiting out a check of the whole remaining session (~0.4 s per minute of JONSWAP) takes a while.
+REPLY_TIMEOUT_S = 10.0
+
+
+def stop_request(note: str, fade_s: float = 0.0, at_s: float | None = None) -> InjectRequest:
+    """A ramp to neutral: over fade_s (0: the generator's STOP_FADE_S), at_s None: as soon as possible.
+    `hil inject --stop` sends it, and so does the runner's orderly end (hil.session.orderly_end)."""
+    req = InjectRequest(action="stop", fade_s=fade_s, note=note)
+    if at_s is not None:
+        req.at_s = at_s
+    return req
+
+
+def ask_platform(query, session: str, req: InjectRequest) -> InjectReply | None:
+    """The platform generator's answer to `req` on ``platform/inject``; None if none came.
+
+    query(key, payload) -> the payloads of the replies (an operator's client, or the runner's node).
+    """
+    replies = query(keys.key(session, "platform", "inject"), req.SerializeToString())
+    return InjectReply.FromString(replies[0]) if replies else None
 
 
 def request_of(args) -> InjectRequest:
@@ -36,13 +56,13 @@ def request_of(args) -> InjectRequest:
     )
     from platform_motion.profile_spec import build_profile
 
-    req = InjectRequest(action="stop" if args.stop else "inject", fade_s=args.fade_s or 0.0, note=args.note)
-    if args.at is not None:
-        req.at_s = args.at
     if args.stop:
         if args.profile:
             raise OperatorFailed("--stop ramps to neutral: give no PROFILE with it", EXIT_BAD_INPUT)
-        return req
+        return stop_request(args.note, args.fade_s or 0.0, args.at)
+    req = InjectRequest(action="inject", fade_s=args.fade_s or 0.0, note=args.note)
+    if args.at is not None:
+        req.at_s = args.at
     if not args.profile:
         raise OperatorFailed("give a PROFILE file (or a shipped profile name), or --stop", EXIT_BAD_INPUT)
     try:
@@ -61,9 +81,9 @@ def inject(args) -> str:
     if args.fade_s is not None and not args.fade_s > 0.0:
         raise OperatorFailed(f"--fade-s {args.fade_s}: expected seconds > 0", EXIT_BAD_INPUT)
     req = request_of(args)
-    key = keys.key(args.session, "platform", "inject")
     with _client(args) as client:
-        reply = InjectReply.FromString(first_reply(client, args, key, req.SerializeToString(), "platform generator"))
+        reply = ask_platform(lambda key, payload: [first_reply(client, args, key, payload, "platform generator")],
+                             args.session, req)  # first_reply: OperatorFailed when none answers
     if not reply.accepted:
         raise OperatorFailed(reply.detail, EXIT_REFUSED)
     return f"accepted: {reply.detail} (start_t = {reply.start_t:.4f} s)"
@@ -79,5 +99,4 @@ def add_parser(sub) -> None:
     p.add_argument("--stop", action="store_true", help="ramp to neutral and stay there")
     p.add_argument("--note", default="hil inject", help="who / why (in the event)")
     add_flags(p)
-    # Waiting out a check of the whole remaining session (~0.4 s per minute of JONSWAP) takes a while.
-    p.set_defaults(func=lambda a: run(lambda: inject(a), "inject"), timeout_s=10.0)
+    p.set_defaults(func=lambda a: run(lambda: inject(a), "inject"), timeout_s=REPLY_TIMEOUT_S)

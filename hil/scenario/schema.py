@@ -93,8 +93,9 @@ class TransportSpec:
 @dataclass(frozen=True)
 class RecordingSpec:
     session: str = "local"  # key expressions are hil/<session>/...
-    # The disk refused the file (full, failing, gone): "stop" ends the session in order (adapter DISARMED,
-    # the services stopped), "continue" runs it to its end unrecorded; either way the run exits non-zero.
+    # The disk refused the file (full, failing, gone): "stop" ends the session in order (real time: the
+    # platform ramps to neutral, armed, then the adapter is DISARMED; lockstep: DISARMED at once; never SAFE;
+    # hil.session.orderly_end), "continue" runs it to its end unrecorded; either way the run exits non-zero.
     on_failure: Literal["stop", "continue"] = "stop"
 
 

@@ -46,6 +46,7 @@ from hil.review.verdict import of_recording as verdict_of_recording
 from hil.scenario.build import build
 from hil.scenario.events import split_planned_kills
 from hil.scenario.schema import load_scenario
+from hil.session import orderly_end
 from hil.session.lockstep import PHASE_ABORTED, PHASE_DONE, PHASE_START
 from hil.session.processes import (
     LOOP_LINKS,
@@ -167,11 +168,16 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
             say(f"started {name} pid={child.process.pid}")
 
         def check_children() -> None:
+            if router.process.poll() is not None:  # no transport left: no adapter's tick can end the run
+                raise SessionFailed(f"router exited with {router.process.returncode}: the session's transport is "
+                                    "gone; every service stopped, the recording ends where the router did")
             for c in [*children.values(), *([emulator] if emulator is not None else [])]:
                 code = c.process.poll()
                 if code is not None and not c.stopping:
                     c.stopping = True
                     failures.append(f"{c.name} exited with {code}: " + " | ".join(list(c.stderr_tail)[-3:]))
+                    if c.name == "plant":  # the adapter ends every run: without it there is nothing to wait for
+                        raise SessionFailed(failures.pop())
 
         wait_until_ready(inbox, set(SERVICES), ready, events, failures, check_children, say=say)
         say("all services ready")
@@ -337,10 +343,16 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
     A token that comes back (a reconnected link) is reported as ready again; nothing re-arms.
     Real-time: before t0 is chosen the clocks of `clock_services` are checked against the runner's
     (`check_session_clocks`; limit `max_clock_offset_ns`, default a quarter of `dt_s`).
-    The recorder's recording_failed: a failure of the session; on_recording_failure "stop" disarms the
-    adapter and ends the run at once (an orderly end, not SAFE), "continue" runs on to the end.
+    The recorder's recording_failed: a failure of the session; on_recording_failure "stop" ends the run in
+    order (hil.session.orderly_end: real time, the platform ramps to neutral with the adapter armed, then
+    the adapter is disarmed; lockstep, disarmed at the current tick; never SAFE), "continue" runs on to the end.
     """
     ticks_done, wall_s = 0, 0.0
+    t0_ns: int | None = None  # real time: session time 0 on the runner's clock
+
+    def this_run_end(tick: Tick) -> bool:  # the adapter's done/aborted tick of this run (not a stray one)
+        return tick.phase in (PHASE_DONE, PHASE_ABORTED) and tick.ticks_total == n and tick.tick <= n
+
     if mode == "real-time" and clock_services:
         from hil.transport.clock_sync import default_max_offset_ns
 
@@ -392,15 +404,20 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
                 failures.append(f"lockstep timeout alarm from {item[0]}: {item[2]}")
             elif item[1] == "recording_failed":
                 if on_recording_failure == "stop":  # an unrecorded test is no result: end it in order
+                    say(f"recording failed: {item[2]}; ending the session in order (recording.on_failure = \"stop\")")
+                    watch = orderly_end.Watch(inbox, events, failures, check, this_run_end)
+                    orderly_end.end_in_order(node, watch, mode=mode, t0_ns=t0_ns, dt_s=dt_s, say=say)
                     failures.append(f"recording failed: {item[2]}")
-                    say(f"recording failed: {item[2]}; ending the session (recording.on_failure = \"stop\")")
-                    _disarm(node, say)
+                    if watch.run_end is not None:  # the run ended while it was being ended
+                        ticks_done = watch.run_end.tick
+                        if watch.run_end.phase == PHASE_ABORTED:
+                            failures.append(f"run aborted at tick {watch.run_end.tick}: {watch.run_end.detail}")
                     wall_s = time.perf_counter() - start_wall
                     break
                 deferred.append(f"recording failed: {item[2]}")  # fails the session, but does not end it
                 say(f"recording failed: {item[2]}; running on unrecorded (recording.on_failure = \"continue\")")
-        elif kind == "tick" and item.phase in (PHASE_DONE, PHASE_ABORTED) and not (
-                item.ticks_total == n and item.tick <= n):  # not this run's end: said, and ignored
+        elif kind == "tick" and item.phase in (PHASE_DONE, PHASE_ABORTED) and not this_run_end(item):
+            # not this run's end: said, and ignored
             say(f"ignored a {item.phase} tick that is not this run's: tick {item.tick} of {item.ticks_total}")
         elif kind == "refused":
             refused += 1
@@ -434,17 +451,6 @@ def _start_viewer(session: str, endpoint: str, viewer: str, scenario: str, overr
         raise SessionFailed(str(exc)) from exc
     say(f"started viewer pid={proc.process.pid} -> {viewer or 'the default viewer URL'}")
     return proc
-
-
-def _disarm(node: Node, say) -> None:
-    """An operator's disarm, before the services stop: valves neutral and load-holding valves closed by
-    the adapter's own rule (DISARMED, not SAFE)."""
-    for r in node.session.get(node.key("arm", "plant"),
-                              payload=ArmRequest(action="disarm", note="recording failed").SerializeToString(),
-                              timeout=2.0):
-        if r.ok is not None:
-            reply = ArmReply.FromString(r.ok.payload.to_bytes())
-            say(f"disarm: {reply.detail}" if reply.accepted else f"disarm refused: {reply.detail}")
 
 
 def _arm(node: Node, arm: bool, say) -> None:
