@@ -128,7 +128,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
     emulator: Child | None = None  # hil rig-emulator, when the MAVLink backend has no rig of its own
     router = RouterProcess([listen], stop_timeout_s=STOP_TIMEOUT_S)
     endpoint = router.start()[0]
-    say(f"router {endpoint}")
+    say(f"router {endpoint} pid={router.process.pid}")
     if mode == "real-time":
         said = rt_router(router.process.pid) if rt_priority else ""
         if rt_priority:
@@ -175,12 +175,19 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                 code = c.process.poll()
                 if code is not None and not c.stopping:
                     c.stopping = True
-                    failures.append(f"{c.name} exited with {code}: " + " | ".join(list(c.stderr_tail)[-3:]))
+                    why = f"{c.name} exited with {code}: " + " | ".join(list(c.stderr_tail)[-3:])
+                    if c.name == "recorder" and running:  # the file ends here: recording.on_failure decides
+                        inbox.put(("event", ("recorder", "recording_failed", f"{why.rstrip(': ')}; the file ends at "
+                                             "its last flush (`hil recover` rewrites it whole)")))
+                        continue
+                    failures.append(why)
                     if c.name == "plant":  # the adapter ends every run: without it there is nothing to wait for
                         raise SessionFailed(failures.pop())
 
+        running = False  # from the run's start, a recorder's exit is a recording failure (drive_run's policy)
         wait_until_ready(inbox, set(SERVICES), ready, events, failures, check_children, say=say)
         say("all services ready")
+        running = True
         events_before_run = len(events)
 
         ticks_done, wall_s = drive_run(node, tick_pub, inbox, mode=mode, n=n, dt_s=setup.control_dt_s, arm=arm,
@@ -207,7 +214,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
             exit_codes["rig-emulator"] = stop_all({"rig-emulator": emulator}, say, ["rig-emulator"])["rig-emulator"]
             children["rig-emulator"] = emulator
     for name, code in exit_codes.items():
-        if code not in (0, None) and not any(f.startswith(name) for f in failures):
+        if code not in (0, None) and not any(f.startswith(name) or f"{name} exited" in f for f in failures):
             failures.append(f"{name} exited with {code}: " + " | ".join(list(children[name].stderr_tail)[-3:]))
     metrics = None
     if out.exists() and exit_codes.get("recorder") == 0:

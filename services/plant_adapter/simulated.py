@@ -405,6 +405,8 @@ class RealTimePlant:
         self.platform_late = 0
         self.platform_warn_after_s = 0.0
         self.last_platform: PlatformState | None = None
+        self.platform_hold: tuple[float, int] | None = None  # (first t, platform_late before) while holding
+        self.stall: tuple[float, float, int] | None = None  # (first t, worst lateness s, periods) of a loop stall
 
     def wall_ns(self, k: int) -> int:
         return self.t0_ns + int(round(k * self.dt_s * 1e9))
@@ -418,7 +420,10 @@ class RealTimePlant:
         for old in sorted(i for i in self.platforms if i < k):
             self.last_platform = self.platforms.pop(old)
         plat = self.platforms.get(k)
+        if plat is not None and self.platform_hold is not None:
+            self._platform_back(k)
         if plat is None and self.last_platform is not None:
+            self.platform_hold = self.platform_hold or (tick_time_s(k, self.dt_s), self.platform_late)
             plat = self.last_platform
             self.platform_late += 1
             self.svc.count("seq_gaps")
@@ -428,6 +433,15 @@ class RealTimePlant:
                 self.svc.event("info", f"platform/state for t = {t:.3f} s late or missing: holding the last one "
                                        f"(t = {plat.header.t:.3f} s); {self.platform_late} periods so far", t)
         return plat
+
+    def _platform_back(self, k: int) -> None:
+        """The end of a hold: said when it lasted longer than the deadman's periods (shorter ones are counted)."""
+        (from_t, late_before), self.platform_hold = self.platform_hold, None
+        periods = self.platform_late - late_before
+        if periods > self.plant.config.stale_periods:
+            t = tick_time_s(k, self.dt_s)
+            self.svc.event("info", f"platform/state back at t = {t:.3f} s: the last one was held for {periods} "
+                                   f"periods from t = {from_t:.3f} s", t)
 
     def commands(self, box: Mailbox) -> list[tuple[int, safety.CommandIn, int]]:
         """(measurement_seq, command, receive ns) that arrived since the last boundary, oldest first."""
@@ -495,10 +509,26 @@ class RealTimePlant:
         if k > 0:
             self.account(k, cmds, wake_late_s)
 
+    def note_lateness(self, k: int, wake_late_s: float) -> None:
+        """One deadline_missed event per stall of the loop itself (woke later than the deadman's periods),
+        said once it has caught up: the commands stay fresh in session time, so no other rule sees it."""
+        limit_s = self.plant.config.stale_after_s
+        t = tick_time_s(k, self.dt_s)
+        if wake_late_s > limit_s:
+            start_t, worst_s, periods = self.stall or (t, 0.0, 0)
+            self.stall = (start_t, max(worst_s, wake_late_s), periods + 1)
+        elif self.stall is not None:
+            start_t, worst_s, periods = self.stall
+            self.stall = None
+            self.svc.event("deadline_missed", f"the plant's loop stalled: period t = {start_t:.3f} s began "
+                                              f"{worst_s:.3f} s late (> {limit_s:.3f} s); {periods} periods ran "
+                                              f"late, caught up at t = {t:.3f} s (the simulated rig froze with it)", t)
+
     def account(self, k: int, cmds, wake_late_s: float) -> None:
-        """plant/timing k: was measurement k-1 answered before period k began?"""
+        """plant/timing k: was measurement k-1 answered before period k began, and did k begin on time
+        (within the deadman's periods)?"""
         answer = [r for m, _c, r in cmds if m == k - 1]
-        missed = not answer
+        missed = not answer or wake_late_s > self.plant.config.stale_after_s  # or the loop itself ran that late
         if missed:
             self.misses += 1
         sent_ns = self.meas_publish_ns.pop(k - 1, 0)
@@ -538,6 +568,7 @@ def real_time(svc: Service, box: Mailbox, plant: Plant) -> None:
                 break
             svc.stop.wait(0.001)  # the platform's first state is due a period before t0
             continue
+        rt.note_lateness(k, wake_late_s)
         rest = rt.boundary(k, plat, plat_prev, cmds, wake_late_s)
         exec_s = time.perf_counter() - start
         box.wait_for(("command", k), min(ANSWER_WAIT_S, ANSWER_WAIT_PERIODS * dt))  # the answer first (see ANSWER_WAIT_S)

@@ -1,0 +1,189 @@
+"""The fault matrix: what each fault of each service does, in lockstep and in real time (no tests here).
+
+Every row names the test that shows it (`proof`, "module::test[id]"); `tools/fault_table.py` renders
+the rows as docs/faults.md, and test_fault_matrix.py checks the page is this table and that every
+proof exists, so the page cannot say what no test shows. A row whose proof is empty is stated as not
+yet shown. The tests of the matrix's own rows (test_fault_matrix.py) write what they measured to
+$HIL_FAULT_RESULTS when it is set; the renderer adds those numbers in a table of their own.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+SERVICES = ("router", "recorder", "platform", "controller", "plant", "agent")
+MODES = ("real-time", "lockstep")
+FAULTS = ("kill -9", "SIGSTOP 2 s", "restart")
+FAULT_IDS = {"kill -9": "kill", "SIGSTOP 2 s": "stop", "restart": "restart"}
+STOP_S = 2.0  # the SIGSTOP's length
+LOCKSTEP_TICK_TIMEOUT_S = 4.0  # the lockstep stop rows: a stop shorter than the tick timeout (default 2 s)
+HERE = "test_fault_matrix.py::test_fault"
+
+
+@dataclass(frozen=True)
+class Row:
+    service: str
+    mode: str
+    fault: str
+    plant: str  # what the plant does, and how soon it is safe
+    recording: str  # what the file keeps
+    operator: str  # what the operator is told
+    rearm: str  # whether (and how) the session can go on
+    proof: str = ""  # the test that shows it; "" = not yet shown
+
+    @property
+    def id(self) -> str:
+        return f"{self.mode}-{self.service}-{FAULT_IDS[self.fault]}"
+
+
+def _row(service, mode, fault, plant, recording, operator, rearm, proof=None) -> Row:
+    return Row(service, mode, fault, plant, recording, operator, rearm,
+               proof if proof is not None else f"{HERE}[{mode}-{service}-{FAULT_IDS[fault]}]")
+
+
+RT, LS = "real-time", "lockstep"
+KILL, STOP, RESTART = FAULTS
+GAPLESS = "every stream seq-gapless, nothing stated lost"
+PAUSED = ("pauses with the session (no tick runs without all its inputs: nothing moves); the result is "
+          "bit for bit the undisturbed run's")
+NOT_YET = "not yet shown"
+OPERATOR_ONLY = ("never restarted by an agent, whatever the manifest asks (an actuator: an operator decides)")
+
+ROWS: tuple[Row, ...] = (
+    # --- real time -------------------------------------------------------------------------------------
+    _row("router", RT, KILL,
+         "cut off from every command (its deadman's rule: SAFE after 3 periods); the runner stops it at once",
+         "closed cleanly, ends at the router's death",
+         "`FAILED: router exited with -9`, exit 1 within a second",
+         "no: a new session"),
+    _row("router", RT, STOP,
+         "SAFE by the deadman: stale_command 3-4 periods after the last command (plant's clock)",
+         GAPLESS + " (the senders' caches fill the pause)",
+         "stale_command and safe_entered events; verdict `went SAFE`, exit 1",
+         "yes: `hil arm` once the router runs again"),
+    _row("recorder", RT, KILL,
+         "an orderly end (recording.on_failure = \"stop\", the default): the platform ramps to neutral with the "
+         "adapter ARMED, then DISARMED, never SAFE (\"continue\": runs on unrecorded)",
+         "torn at its last flush; `hil recover` keeps all but its last 0.1 s "
+         "(test_faults.py::test_kill_9_of_a_service_leaves_a_recording_that_shows_it[recorder])",
+         "each step in a line; `FAILED: recording failed: recorder exited with -9`, exit 1",
+         "no: the session ends"),
+    _row("recorder", RT, STOP,
+         "unaffected: stays ARMED",
+         GAPLESS + " (the router holds what the recorder has not read)",
+         "nothing to tell: exit 0",
+         "not needed"),
+    _row("platform", RT, KILL,
+         "holds the last platform state and stays ARMED (the crane compensates a still base)",
+         "closed cleanly; the platform's streams end at the kill",
+         "liveliness_lost, the hold (info event); `FAILED: platform exited with -9`, exit 1",
+         "not needed; the generator is restarted by the operator only",
+         "test_faults.py::test_kill_9_of_a_service_leaves_a_recording_that_shows_it[platform]"),
+    _row("platform", RT, STOP,
+         "holds the last platform state for the 400 periods, stays ARMED",
+         GAPLESS,
+         "info events: the hold begins, and ends (`held for N periods`); exit 0",
+         "not needed"),
+    _row("controller", RT, KILL,
+         "SAFE at once: liveliness_lost (or stale_command, whichever is seen first)",
+         "closed cleanly; the controller's streams end at the kill",
+         "liveliness_lost, safe_entered; `FAILED: controller exited with -9`, exit 1",
+         "no: the controller is gone",
+         "test_faults.py::test_kill_9_of_a_service_leaves_a_recording_that_shows_it[controller]"),
+    _row("controller", RT, STOP,
+         "SAFE by the deadman: stale_command 3-4 periods after the last command (its liveliness stays)",
+         "closed cleanly; the controller's last command before the stop is in the file",
+         "stale_command, safe_entered",
+         "yes: `hil arm` after SIGCONT",
+         "test_realtime.py::test_deadman_on_the_plants_clock"),
+    _row("plant", RT, KILL,
+         "gone with its process (a real rig's own watchdog takes over: docs/rig-interface.md)",
+         "closed cleanly; plant streams seq-gapless up to the kill",
+         "`FAILED: plant exited with -9`, exit 1 at once (nothing else can end the run)",
+         "no: the adapter is restarted by the operator only",
+         "test_faults.py::test_kill_9_of_a_service_leaves_a_recording_that_shows_it[plant]"),
+    _row("plant", RT, STOP,
+         "the simulated rig freezes with it; on SIGCONT it runs the late periods back to back and catches up; "
+         "stays ARMED (nothing moved while frozen)",
+         GAPLESS,
+         "deadline_missed event (`the plant's loop stalled ... caught up`); the late periods count as missed "
+         "deadlines: verdict fails, exit 1",
+         "not needed"),
+    _row("agent", RT, KILL, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    _row("agent", RT, STOP, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    # --- lockstep --------------------------------------------------------------------------------------
+    _row("router", LS, KILL,
+         "no tick runs without its inputs: nothing moves; the runner stops it at once",
+         "closed cleanly, ends at the router's death",
+         "`FAILED: router exited with -9`, exit 1 within a second",
+         "no: a new session"),
+    _row("router", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
+    _row("recorder", LS, KILL,
+         "DISARMED at the current tick (recording.on_failure = \"stop\"; no ramp: nothing physical moves), never SAFE",
+         "torn at its last flush (readable; `hil recover` rewrites it whole)",
+         "`FAILED: recording failed: recorder exited with -9`, exit 1",
+         "no: the session ends"),
+    _row("recorder", LS, STOP,
+         "unaffected (the recorder is no participant of a tick)",
+         GAPLESS,
+         "nothing to tell: exit 0",
+         "not needed"),
+    _row("platform", LS, KILL,
+         "SAFE at the tick that waits for it (lockstep_timeout after 1.5x the tick timeout; nothing moved)",
+         "closed cleanly; the last tick aborted, naming the platform",
+         "lockstep_timeout, safe_entered; `FAILED: platform exited with -9`, exit 1",
+         "no"),
+    _row("platform", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
+    _row("controller", LS, KILL,
+         "SAFE at the next tick: liveliness_lost",
+         "closed cleanly; the run's last tick aborted",
+         "liveliness_lost, safe_entered; `FAILED: controller exited with -9`, exit 1",
+         "no",
+         "test_services_lockstep.py::test_adapter_goes_safe_when_the_controller_is_killed"),
+    _row("controller", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
+    _row("plant", LS, KILL,
+         "gone with its process; nothing else advances a tick",
+         "closed cleanly; plant streams seq-gapless up to the kill",
+         "`FAILED: plant exited with -9`, exit 1 at once",
+         "no"),
+    _row("plant", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
+    _row("agent", LS, KILL, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    _row("agent", LS, STOP, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    # --- restarts (agents, `hil up`) ---------------------------------------------------------------------
+    *(_row(service, mode, RESTART, OPERATOR_ONLY, "-", "the agent says `exited`; `hil up` fails", "an operator's new session",
+           "test_launch.py::test_restart_policy")
+      for mode in MODES for service in ("platform", "plant")),
+    *(_row(service, mode, RESTART, NOT_YET, NOT_YET, NOT_YET, NOT_YET, "")
+      for mode in MODES for service in ("router", "recorder", "controller", "agent")),
+)
+
+STOP_NOTE = (f"The lockstep SIGSTOP rows run with a tick timeout of {LOCKSTEP_TICK_TIMEOUT_S:g} s: a stop longer "
+             "than a participant's timeout (default 2 s) ends the run with a lockstep_timeout alarm naming it "
+             "(test_services_lockstep.py::test_stalled_controller_ends_the_run_with_a_timeout_alarm).")
+
+
+def by_id() -> dict[str, Row]:
+    return {row.id: row for row in ROWS}
+
+
+def matrix_rows() -> list[Row]:
+    """The rows test_fault_matrix.py shows itself."""
+    return [row for row in ROWS if row.proof.startswith(HERE + "[")]
+
+
+def markdown() -> str:
+    """The table as docs/faults.md shows it."""
+    lines = ["| service | mode | fault | the plant | the recording | the operator is told | re-arm | shown by |",
+             "|---|---|---|---|---|---|---|---|"]
+    order = {s: i for i, s in enumerate(SERVICES)}
+    for row in sorted(ROWS, key=lambda r: (FAULTS.index(r.fault), order[r.service], MODES.index(r.mode))):
+        proof = f"`{row.proof}`" if row.proof else "**not yet shown**"
+        lines.append(f"| {row.service} | {row.mode} | {row.fault} | {row.plant} | {row.recording} | {row.operator} "
+                     f"| {row.rearm} | {proof} |")
+    return "\n".join(lines) + "\n"
+
+
+def measured_markdown(measured: dict[str, str]) -> str:
+    """What the matrix's own tests measured in one run (row id -> a line of numbers)."""
+    lines = ["| row | measured |", "|---|---|"]
+    lines += [f"| {row_id} | {measured[row_id]} |" for row_id in sorted(measured)]
+    return "\n".join(lines) + "\n"
