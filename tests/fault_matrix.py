@@ -146,7 +146,13 @@ ROWS: tuple[Row, ...] = (
          "`FAILED: plant exited with -9`, exit 1 at once",
          "no"),
     _row("plant", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
-    _row("agent", LS, KILL, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    _row("agent", LS, KILL,
+         "unaffected: runs to the end (no agent is on the loop's path)",
+         "torn: nobody can stop the recorder (readable up to its last flush; `hil recover`)",
+         "`agent of host h1 gone: its services run on unsupervised` at once; at the end `FAILED: <service> on "
+         "host h1 not stopped`, one per service, exit 1 (they run on, orphaned: stop them by hand)",
+         "not needed",
+         "test_fault_matrix.py::test_agent_killed_mid_session"),
     _row("agent", LS, STOP, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
     # --- restarts (agents, `hil up`) ---------------------------------------------------------------------
     *(_row(service, mode, RESTART, OPERATOR_ONLY, "-", "the agent says `exited`; `hil up` fails", "an operator's new session",

@@ -11,6 +11,7 @@ import json
 import os
 import re
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fault_matrix import LOCKSTEP_TICK_TIMEOUT_S, LS, RT, STOP_S, by_id, markdown, matrix_rows
-from hil_process import ROOT, HilProcess
+from hil_process import ROOT, HilProcess, LineProcess
 from test_realtime_support import Session, not_armed_is_still, segments, unexplained_safe
 from test_services_lockstep import DATA_FIELDS, fields, run_hil
 
@@ -240,3 +241,58 @@ def test_fault(row, tmp_path, free_port, request):
     if results:
         Path(results).mkdir(parents=True, exist_ok=True)
         (Path(results) / f"{row.id}.json").write_text(json.dumps({"row": row.id, "measured": measured}))
+
+
+def _manifest(tmp_path: Path, endpoint: str, time_mode: str, duration_s: float) -> Path:
+    """One host ("h1", on loopback) running all four services under one agent."""
+    path = tmp_path / "up.toml"
+    path.write_text(f'[session]\nname = "fx"\nscenario = "paper-c"\ntime_mode = "{time_mode}"\n'
+                    f'set = ["duration_s={duration_s}"]\nlease_ms = 1000\n'
+                    f'[operator]\nconnect = ["{endpoint}"]\n[routers.lab]\nhost = "h1"\nlisten = ["{endpoint}"]\n'
+                    f'[hosts.h1]\nconnect = ["{endpoint}"]\nservices = ["recorder", "platform", "plant", "controller"]\n'
+                    f'[services.recorder]\nout = "{tmp_path / "fx.mcap"}"\n')
+    return path
+
+
+@pytest.mark.slow
+def test_agent_killed_mid_session(tmp_path, free_port):
+    """kill -9 of the agent: the loop runs on to its end (no agent is on its path); `hil up` says the agent is
+    gone at once, and fails at the end because nobody can stop the services (they run on, orphaned)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    procs, service_pids = [], []
+    try:
+        router = LineProcess([sys.executable, "-m", "hil.transport.router", "--listen", endpoint, "--lease-ms", "1000",
+                              "--site", "lab"])
+        procs.append(router)
+        router.wait_line(r"^ready ", 30)
+        agent = LineProcess([sys.executable, "-m", "hil.cli.main", "agent", "--host", "h1", "--connect", endpoint,
+                             "--log-dir", str(tmp_path / "agent")])
+        procs.append(agent)
+        agent.wait_line(r"^ready agent ", 30)
+        up = HilProcess("up", str(_manifest(tmp_path, endpoint, LS, LS_DURATION_S)))
+        procs.append(up)
+        while len(service_pids) < 4:
+            service_pids.append(int(up.wait_line(r"^started \w+ on h1 pid=(\d+)", 90).group(1)))
+        up.wait_line(r"^running \d+ ticks", 60)
+        os.kill(agent.process.pid, signal.SIGKILL)
+        up.wait_line(r"^agent of host h1 gone: its services run on unsupervised", 10)
+        up.wait_line(rf"^finished: {round(LS_DURATION_S / DT)}/{round(LS_DURATION_S / DT)} ticks", 60)
+        assert up.finish(90) == 1
+        said = "".join(up.stdout) + up.stderr
+        for service in ("recorder", "platform", "plant", "controller"):
+            assert f"FAILED: {service} on host h1 not stopped: its agent did not answer" in said, said
+        for pid in service_pids:
+            os.kill(pid, 0)  # still running: nobody could stop them (so the test does, below)
+    finally:
+        for pid in service_pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        for proc in reversed(procs):
+            if proc.process.poll() is None:
+                proc.process.kill()
+                proc.process.wait(10)
+    rec = open_recording(tmp_path / "fx.mcap")  # torn (its recorder never stopped), read up to its last flush
+    states = rec.stream("hil/fx/plant/state")
+    assert rec.truncated and set(states["arm_state"]) == {"ARMED"} and len(states) > 100

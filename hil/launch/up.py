@@ -204,6 +204,20 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                 say(f"{ev.service} restarted on {host} (restart {ev.restarts}) pid={ev.pid}")
 
         agents.subscribe_events(on_agent_event)
+        agents_gone: set[str] = set()  # hosts whose agent went away during the session
+
+        def on_agent_token(host: str, alive: bool) -> None:  # the loop does not need its agent: said, not ended
+            if host not in m.hosts_in_use():
+                return
+            if not alive and host not in agents_gone:
+                agents_gone.add(host)
+                say(f"agent of host {host} gone: its services run on unsupervised (an exit of theirs is no longer "
+                    "reported, and they cannot be stopped until it is back)")
+            elif alive and host in agents_gone:
+                agents_gone.discard(host)
+                say(f"agent of host {host} back (it does not know the services its predecessor started)")
+
+        agents.watch_tokens(on_agent_token)
 
         def check() -> None:
             with exits_lock:
@@ -252,6 +266,10 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     finally:
         exit_codes = stop_services(agents, m, tracked, say)
         node.close()
+    for service, code in exit_codes.items():  # a service nobody could stop is no clean end
+        if code is None:
+            failures.append(f"{service} on host {tracked[service].host} not stopped: its agent did not answer; it may "
+                            f"still run (`hil down {manifest_path}` once the agent is back, or stop it by hand)")
     metrics, verdict = None, None
     if out_path.exists() and exit_codes.get("recorder") == 0:  # the recording is readable from here
         from hil.review.series import load_session

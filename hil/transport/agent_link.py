@@ -95,6 +95,14 @@ class AgentClient:
                 return reply.ok.payload.to_bytes()
         return None
 
+    def watch_tokens(self, callback: Callable[[str, bool], None]) -> None:
+        """callback(host, alive) whenever an agent's token comes or goes (a killed agent's goes with its lease)."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(host_of_agent_key(str(sample.key_expr)), sample.kind == zenoh.SampleKind.PUT)
+
+        self._declared.append(self._session.liveliness().declare_subscriber(f"{AGENT_PREFIX}/*", on_sample))
+
     def subscribe_events(self, callback: Callable[[str, bytes], None]) -> None:
         """callback(host, payload) for every agent's process events."""
 
