@@ -1,1 +1,1 @@
-"""Test hosts (network namespaces) and a delay relay: for tests and benchmarks only."""
+"""Test hosts (network namespaces), a delay relay, hostile inputs: for tests and benchmarks only."""
