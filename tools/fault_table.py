@@ -17,7 +17,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-import fault_matrix  # noqa: E402  (the table lives with the tests that show it)
+import fault_matrix  # the table lives with the tests that show it
 
 PAGE = ROOT / "docs" / "faults.md"
 MEASURED_HEAD = "## Measured in the last run"
@@ -46,7 +46,7 @@ def run_rows() -> dict[str, str]:
     with tempfile.TemporaryDirectory() as results:
         env = {**os.environ, "HIL_FAULT_RESULTS": results}
         r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "2", "-p", "no:cacheprovider",
-                            "tests/test_fault_matrix.py", "-k", "test_fault["], cwd=ROOT, env=env)
+                            "tests/test_fault_matrix.py", "-k", "test_fault["], check=False, cwd=ROOT, env=env)
         if r.returncode != 0:
             raise SystemExit(f"fault_table: the matrix's tests failed (pytest exit {r.returncode}); page not written")
         return measured_from(Path(results))

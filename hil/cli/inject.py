@@ -20,32 +20,10 @@ from hil.cli.operator import (
     run,
 )
 from hil.config import ConfigError
-from hil.messages.heave_hil_pb2 import InjectReply, InjectRequest
-from hil.transport import keys
+from hil.messages.heave_hil_pb2 import InjectRequest
+from hil.session.platform_request import REPLY_TIMEOUT_S, ask_platform, stop_request
 
 EXIT_BAD_INPUT = 2
-# Waiting out a check of the whole remaining session (~0.4 s per minute of JONSWAP) takes a while.
-REPLY_TIMEOUT_S = 10.0
-
-
-def stop_request(note: str, fade_s: float = 0.0, at_s: float | None = None) -> InjectRequest:
-    """A ramp to neutral: over fade_s (0: the generator's STOP_FADE_S), at_s None: as soon as possible.
-    `hil inject --stop` sends it, and so does the runner's orderly end (hil.session.orderly_end)."""
-    req = InjectRequest(action="stop", fade_s=fade_s, note=note)
-    if at_s is not None:
-        req.at_s = at_s
-    return req
-
-
-def ask_platform(query, session: str, req: InjectRequest) -> InjectReply | None:
-    """The platform generator's answer to `req` on ``platform/inject``; None if none came.
-
-    query(key, payload) -> the payloads of the replies (an operator's client, or the runner's node).
-    """
-    replies = query(keys.key(session, "platform", "inject"), req.SerializeToString())
-    return InjectReply.FromString(replies[0]) if replies else None
-
-
 def request_of(args) -> InjectRequest:
     """The request for the command line: the profile read and built locally first (clear errors here)."""
     import platform_motion as pm

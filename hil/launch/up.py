@@ -26,7 +26,7 @@ from pathlib import Path
 from hil.config import ConfigError
 from hil.launch import protocol as proto
 from hil.launch.manifest import Manifest, load_manifest
-from hil.launch.policy import start_levels
+from hil.launch.policy import restarted_out, start_levels
 from hil.review import metrics as metrics_mod
 from hil.session.processes import STOP_ORDER, SessionFailed
 from hil.session.run import (
@@ -167,6 +167,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     tracked: dict[str, Tracked] = {}
     exits: list[proto.ProcessEvent] = []  # agents' exit events, read by check()
     exits_lock = threading.Lock()
+    recorder_restarts: list[int] = []  # a restarted recorder writes a new file: the session's record is split
     try:
         node, tick_pub = open_runner_node(session, m.operator_endpoints(), mode, inbox, say)
     except Exception as exc:  # zenoh: router unreachable, credentials refused
@@ -202,6 +203,8 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                     exits.append(ev)
             if ev.kind == "restarted":
                 say(f"{ev.service} restarted on {host} (restart {ev.restarts}) pid={ev.pid}")
+                if ev.service == "recorder":
+                    recorder_restarts.append(ev.restarts)
 
         agents.subscribe_events(on_agent_event)
         agents_gone: set[str] = set()  # hosts whose agent went away during the session
@@ -266,8 +269,13 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     finally:
         exit_codes = stop_services(agents, m, tracked, say)
         node.close()
-    for service, code in exit_codes.items():  # a service nobody could stop is no clean end
-        if code is None:
+    if recorder_restarts:
+        files = [str(out_path)] + [restarted_out(str(out_path), k) for k in recorder_restarts]
+        failures.append(f"the recording is split: the recorder was restarted {len(recorder_restarts)} time(s), so "
+                        f"{', '.join(files)} each hold a part and the gaps between them are lost "
+                        "(`hil recover` rewrites a torn one whole)")
+    for service in tracked:  # a service nobody could stop (or that no agent knows any more) is no clean end
+        if exit_codes.get(service) is None:
             failures.append(f"{service} on host {tracked[service].host} not stopped: its agent did not answer; it may "
                             f"still run (`hil down {manifest_path}` once the agent is back, or stop it by hand)")
     metrics, verdict = None, None

@@ -3,7 +3,7 @@
 An unrecorded test is no result, so the session ends, the way an operator would end it (not SAFE):
 
 - real time: the platform ramps to neutral first, through the platform generator's ``platform/inject``
-  with the request `hil inject --stop` sends (hil.cli.inject). The adapter stays armed meanwhile, so
+  with the request `hil inject --stop` sends (hil.session.platform_request). The adapter stays armed meanwhile, so
   the controller keeps compensating the platform's motion. Once the platform has published its state
   at the ramp's end (start_t + fade_s of its reply, on the session clock), the adapter is disarmed
   (DISARMED: valves neutral, load-holding valves closed). If the ramp is refused or unanswered, or not
@@ -21,10 +21,10 @@ import time
 
 from google.protobuf.message import DecodeError
 
-from hil.cli.inject import REPLY_TIMEOUT_S as INJECT_TIMEOUT_S
-from hil.cli.inject import ask_platform, stop_request
 from hil.messages import codec
 from hil.messages.heave_hil_pb2 import ArmReply, ArmRequest, PlatformState
+from hil.session.platform_request import REPLY_TIMEOUT_S as INJECT_TIMEOUT_S
+from hil.session.platform_request import ask_platform, stop_request
 
 RAMP_SLACK_S = 2.0  # past the ramp's end on the session clock: late states of a busy host, one route's delay
 DISARM_WAIT_S = 2.0  # for the adapter's "disarmed" event: it applies the request in its next period

@@ -177,8 +177,8 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                     c.stopping = True
                     why = f"{c.name} exited with {code}: " + " | ".join(list(c.stderr_tail)[-3:])
                     if c.name == "recorder" and running:  # the file ends here: recording.on_failure decides
-                        inbox.put(("event", ("recorder", "recording_failed", f"{why.rstrip(': ')}; the file ends at "
-                                             "its last flush (`hil recover` rewrites it whole)")))
+                        detail = f"{why.rstrip(': ')}; the file ends at its last flush (`hil recover` rewrites it whole)"
+                        inbox.put(("event", ("recorder", "recording_failed", detail)))
                         continue
                     failures.append(why)
                     if c.name == "plant":  # the adapter ends every run: without it there is nothing to wait for
