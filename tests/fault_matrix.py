@@ -48,6 +48,23 @@ PAUSED = ("pauses with the session (no tick runs without all its inputs: nothing
 NOT_YET = "not yet shown"
 OPERATOR_ONLY = ("never restarted by an agent, whatever the manifest asks (an actuator: an operator decides)")
 
+UP = "test_fault_matrix.py::test_up_fault"
+AGENT_ROWS = {mode: (
+    _row("agent", mode, KILL,
+         "unaffected: runs to the end (no agent is on the loop's path)",
+         "torn: nobody can stop the recorder (readable up to its last flush; `hil recover`)",
+         "`agent of host h1 gone: its services run on unsupervised` at once; at the end `FAILED: <service> on "
+         "host h1 not stopped`, one per service, exit 1 (they run on, orphaned: stop them by hand)",
+         "not needed",
+         f"{UP}[{mode}-agent-kill]"),
+    _row("agent", mode, STOP,
+         "unaffected",
+         "closed cleanly (the agent stops its services at the end)",
+         "`agent of host h1 gone` when its lease (1 s) runs out, `agent of host h1 back` after; exit 0",
+         "not needed",
+         f"{UP}[{mode}-agent-stop]"),
+) for mode in MODES}
+
 ROWS: tuple[Row, ...] = (
     # --- real time -------------------------------------------------------------------------------------
     _row("router", RT, KILL,
@@ -108,8 +125,7 @@ ROWS: tuple[Row, ...] = (
          "deadline_missed event (`the plant's loop stalled ... caught up`); the late periods count as missed "
          "deadlines: verdict fails, exit 1",
          "not needed"),
-    _row("agent", RT, KILL, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
-    _row("agent", RT, STOP, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    *AGENT_ROWS[RT],
     # --- lockstep --------------------------------------------------------------------------------------
     _row("router", LS, KILL,
          "no tick runs without its inputs: nothing moves; the runner stops it at once",
@@ -146,20 +162,45 @@ ROWS: tuple[Row, ...] = (
          "`FAILED: plant exited with -9`, exit 1 at once",
          "no"),
     _row("plant", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
-    _row("agent", LS, KILL,
-         "unaffected: runs to the end (no agent is on the loop's path)",
-         "torn: nobody can stop the recorder (readable up to its last flush; `hil recover`)",
-         "`agent of host h1 gone: its services run on unsupervised` at once; at the end `FAILED: <service> on "
-         "host h1 not stopped`, one per service, exit 1 (they run on, orphaned: stop them by hand)",
-         "not needed",
-         "test_fault_matrix.py::test_agent_killed_mid_session"),
-    _row("agent", LS, STOP, NOT_YET, NOT_YET, NOT_YET, NOT_YET, ""),
+    *AGENT_ROWS[LS],
     # --- restarts (agents, `hil up`) ---------------------------------------------------------------------
     *(_row(service, mode, RESTART, OPERATOR_ONLY, "-", "the agent says `exited`; `hil up` fails", "an operator's new session",
            "test_launch.py::test_restart_policy")
       for mode in MODES for service in ("platform", "plant")),
-    *(_row(service, mode, RESTART, NOT_YET, NOT_YET, NOT_YET, NOT_YET, "")
-      for mode in MODES for service in ("router", "recorder", "controller", "agent")),
+    _row("controller", RT, RESTART,
+         "SAFE when it dies (liveliness_lost or stale_command); the agent starts it again (restart = \"on-failure\")",
+         "closed cleanly; SAFE until the operator's arm, ARMED after",
+         "`controller on h1 exited with -9; restarting`, `controller ready again`; the verdict's unplanned SAFE, exit 1",
+         "yes: `hil arm` once it is ready again",
+         f"{UP}[real-time-controller-restart]"),
+    _row("controller", LS, RESTART,
+         "SAFE at the tick: a lockstep run cannot take a participant back mid-run (the restart comes too late)",
+         "closed cleanly; the run's last tick aborted",
+         "`FAILED: run aborted at tick N: liveliness_lost: controller gone ...`, exit 1",
+         "no: a new session",
+         f"{UP}[lockstep-controller-restart]"),
+    _row("recorder", RT, RESTART,
+         "unaffected: stays ARMED",
+         "the first file torn at its last flush; the agent's new recorder writes `<out>.restart1.mcap`, starting with "
+         "what the publishers' caches still held (measured: from seq 0, or 2.7 s after the first file's end), "
+         "gapless to the end",
+         "`recorder restarted on h1`; `FAILED: the recording is split ...` naming the files, exit 1",
+         "not needed",
+         f"{UP}[real-time-recorder-restart]"),
+    _row("router", RT, RESTART,
+         "SAFE (liveliness_lost: every token goes with the router); every service reconnects by itself",
+         GAPLESS + " (the publishers' caches fill the outage)",
+         "`<service> readiness token gone`, then `ready again` for each; the verdict's unplanned SAFE, exit 1",
+         "yes: `hil arm` once they are ready again",
+         f"{UP}[real-time-router-restart]"),
+    _row("agent", RT, RESTART,
+         "unaffected: runs to the end",
+         "torn: the new agent does not know its predecessor's services, so nobody stops the recorder",
+         "`agent of host h1 gone`, `agent of host h1 back (it does not know the services its predecessor "
+         "started)`; `FAILED: <service> on host h1 not stopped`, exit 1",
+         "not needed",
+         f"{UP}[real-time-agent-restart]"),
+    *(_row(service, LS, RESTART, NOT_YET, NOT_YET, NOT_YET, NOT_YET, "") for service in ("router", "recorder", "agent")),
 )
 
 STOP_NOTE = (f"The lockstep SIGSTOP rows run with a tick timeout of {LOCKSTEP_TICK_TIMEOUT_S:g} s: a stop longer "

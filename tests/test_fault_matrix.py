@@ -18,9 +18,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fault_matrix import LOCKSTEP_TICK_TIMEOUT_S, LS, RT, STOP_S, by_id, markdown, matrix_rows
-from hil_process import ROOT, HilProcess, LineProcess
-from test_realtime_support import Session, not_armed_is_still, segments, unexplained_safe
+from fault_matrix import (
+    LOCKSTEP_TICK_TIMEOUT_S,
+    LS,
+    RT,
+    STOP_S,
+    by_id,
+    markdown,
+    matrix_rows,
+)
+from hil_process import ROOT, HilProcess, LineProcess, hil_in_process
+from test_realtime_support import (
+    Session,
+    not_armed_is_still,
+    segments,
+    take_turn,
+    unexplained_safe,
+)
 from test_services_lockstep import DATA_FIELDS, fields, run_hil
 
 from hil.recording.reader import open_recording
@@ -52,11 +66,15 @@ def undisturbed(tmp_path_factory) -> Path:
     return out
 
 
-def rearm(proc: Session, timeout_s: float = 15.0) -> None:
+def rearm(proc: Session) -> None:
+    rearm_with(lambda: proc.hil("arm"))
+
+
+def rearm_with(arm_once, timeout_s: float = 15.0) -> None:
     """The operator's `hil arm`, again while the router is still catching up (its clients reconnecting)."""
     deadline = time.monotonic() + timeout_s
     while True:
-        arm = proc.hil("arm")
+        arm = arm_once()
         if arm.returncode == 0 and "armed" in arm.stdout:
             return
         assert time.monotonic() < deadline, arm.stdout + arm.stderr
@@ -147,7 +165,7 @@ def check_paused_equals_undisturbed(run: Run, rec, undisturbed: Path) -> str:
     return f"paused {pause_s:.2f} s; {counts['plant/state']} plant states, equal to hil sim"
 
 
-def _row_outcome(row, run: Run, rec, undisturbed: Path | None) -> str:  # noqa: C901 (one branch per row, on purpose)
+def _row_outcome(row, run: Run, rec, undisturbed: Path | None) -> str:  # one branch per row, on purpose
     said, ev = run.said, events_of(rec) if rec is not None else []
     exit_s = (run.ended_ns - run.fault_ns) / 1e9
     if row.fault == "kill -9":
@@ -243,56 +261,140 @@ def test_fault(row, tmp_path, free_port, request):
         (Path(results) / f"{row.id}.json").write_text(json.dumps({"row": row.id, "measured": measured}))
 
 
-def _manifest(tmp_path: Path, endpoint: str, time_mode: str, duration_s: float) -> Path:
-    """One host ("h1", on loopback) running all four services under one agent."""
+def _manifest(tmp_path: Path, endpoint: str, time_mode: str, duration_s: float, sets: tuple[str, ...] = ()) -> Path:
+    """One host ("h1", on loopback) running all four services under one agent; the controller and the
+    recorder restarted on failure (the actuators never are, whatever a manifest asks)."""
     path = tmp_path / "up.toml"
+    restart = 'restart = "on-failure"\nmax_restarts = 2\n'
     path.write_text(f'[session]\nname = "fx"\nscenario = "paper-c"\ntime_mode = "{time_mode}"\n'
-                    f'set = ["duration_s={duration_s}"]\nlease_ms = 1000\n'
+                    f'set = {json.dumps([f"duration_s={duration_s}", *sets])}\nlease_ms = 1000\n'
                     f'[operator]\nconnect = ["{endpoint}"]\n[routers.lab]\nhost = "h1"\nlisten = ["{endpoint}"]\n'
                     f'[hosts.h1]\nconnect = ["{endpoint}"]\nservices = ["recorder", "platform", "plant", "controller"]\n'
-                    f'[services.recorder]\nout = "{tmp_path / "fx.mcap"}"\n')
+                    f'[services.recorder]\nout = "{tmp_path / "fx.mcap"}"\n{restart}[services.controller]\n{restart}')
     return path
 
 
-@pytest.mark.slow
-def test_agent_killed_mid_session(tmp_path, free_port):
-    """kill -9 of the agent: the loop runs on to its end (no agent is on its path); `hil up` says the agent is
-    gone at once, and fails at the end because nobody can stop the services (they run on, orphaned)."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    procs, service_pids = [], []
-    try:
-        router = LineProcess([sys.executable, "-m", "hil.transport.router", "--listen", endpoint, "--lease-ms", "1000",
-                              "--site", "lab"])
-        procs.append(router)
-        router.wait_line(r"^ready ", 30)
-        agent = LineProcess([sys.executable, "-m", "hil.cli.main", "agent", "--host", "h1", "--connect", endpoint,
-                             "--log-dir", str(tmp_path / "agent")])
-        procs.append(agent)
-        agent.wait_line(r"^ready agent ", 30)
-        up = HilProcess("up", str(_manifest(tmp_path, endpoint, LS, LS_DURATION_S)))
-        procs.append(up)
-        while len(service_pids) < 4:
-            service_pids.append(int(up.wait_line(r"^started \w+ on h1 pid=(\d+)", 90).group(1)))
-        up.wait_line(r"^running \d+ ticks", 60)
-        os.kill(agent.process.pid, signal.SIGKILL)
-        up.wait_line(r"^agent of host h1 gone: its services run on unsupervised", 10)
-        up.wait_line(rf"^finished: {round(LS_DURATION_S / DT)}/{round(LS_DURATION_S / DT)} ticks", 60)
-        assert up.finish(90) == 1
-        said = "".join(up.stdout) + up.stderr
-        for service in ("recorder", "platform", "plant", "controller"):
-            assert f"FAILED: {service} on host h1 not stopped: its agent did not answer" in said, said
-        for pid in service_pids:
-            os.kill(pid, 0)  # still running: nobody could stop them (so the test does, below)
-    finally:
-        for pid in service_pids:
+class Up:
+    """A router and an agent on loopback, `hil up` of a one-host manifest; the service pids it printed."""
+
+    def __init__(self, tmp_path: Path, port: int, mode: str, duration_s: float, sets: tuple[str, ...] = ()):
+        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.tmp, self.procs, self.pids = tmp_path, [], {}
+        self._lock = take_turn() if mode == RT else None  # real-time sessions of parallel workers take turns
+        self.router = self.start([sys.executable, "-m", "hil.transport.router", "--listen", self.endpoint,
+                                  "--lease-ms", "1000", "--site", "lab"], r"^ready ")
+        self.agent = self.start([sys.executable, "-m", "hil.cli.main", "agent", "--host", "h1", "--connect",
+                                 self.endpoint, "--log-dir", str(tmp_path / "agent")], r"^ready agent ")
+        self.up = self.start([sys.executable, "-m", "hil.cli.main", "up",
+                              str(_manifest(tmp_path, self.endpoint, mode, duration_s, sets))])
+        while len(self.pids) < 4:
+            m = self.up.wait_line(r"^started (\w+) on h1 pid=(\d+)", 90)
+            self.pids[m.group(1)] = int(m.group(2))
+        self.up.wait_line(r"^running \d+ ticks", 60)
+        while float(self.up.wait_line(r"^progress t=([0-9.]+)", 30).group(1)) < 1.0:
+            pass
+
+    def start(self, argv: list[str], ready: str | None = None) -> LineProcess:
+        proc = LineProcess(argv)
+        self.procs.append(proc)
+        if ready:
+            proc.wait_line(ready, 30)
+        return proc
+
+    def restart(self, proc: LineProcess, ready: str) -> LineProcess:
+        """kill -9 and the same command again (what systemd's Restart= does for the router and the agent)."""
+        proc.process.kill()
+        proc.process.wait(10)
+        return self.start(proc.argv, ready)
+
+    def arm(self) -> None:
+        rearm_with(lambda: hil_in_process("arm", "--connect", self.endpoint, "--session", "fx"))
+
+    def finish(self) -> tuple[int, str]:
+        code = self.up.finish(120)
+        return code, "".join(self.up.stdout) + self.up.stderr
+
+    def close(self) -> None:
+        for pid in self.pids.values():  # whatever no agent stopped (the rows where the agent was lost)
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        for proc in reversed(procs):
+        for proc in reversed(self.procs):
             if proc.process.poll() is None:
                 proc.process.kill()
                 proc.process.wait(10)
-    rec = open_recording(tmp_path / "fx.mcap")  # torn (its recorder never stopped), read up to its last flush
+        if self._lock is not None:
+            self._lock.close()
+
+
+UP_CASES = ("lockstep-agent-kill", "real-time-agent-kill", "real-time-agent-stop", "lockstep-agent-stop",
+            "real-time-controller-restart", "lockstep-controller-restart", "real-time-recorder-restart",
+            "real-time-router-restart", "real-time-agent-restart")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", UP_CASES)
+def test_up_fault(case, tmp_path, free_port):
+    """Faults of what `hil up` stands on (its agent, its router) and restarts by an agent's policy."""
+    mode, service, fault = case.split("-", 2) if case.startswith("lockstep") else ("real-time", *case[10:].split("-"))
+    # Deadline misses are measured in benchmarks, not judged here; a SAFE is judged where the fault causes one.
+    sets = ("session.max_missed_fraction=1.0",) + (("session.fail_on_unplanned_safe=false",) if fault == "stop" else ())
+    up = Up(tmp_path, free_port(), mode, RT_DURATION_S if mode == RT else 20.0, sets)
+    try:
+        victim = {"agent": up.agent, "router": up.router}.get(service)
+        pid = victim.process.pid if victim is not None else up.pids[service]
+        if fault == "stop":
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                threading.Event().wait(STOP_S)  # the fault's length, not a wait for anything
+            finally:
+                os.kill(pid, signal.SIGCONT)
+        elif fault == "restart" and victim is not None:
+            up.restart(victim, r"^ready ")
+        else:  # kill -9; for the controller and the recorder the agent's policy restarts it
+            os.kill(pid, signal.SIGKILL)
+        if case in ("real-time-controller-restart", "real-time-router-restart"):
+            up.up.wait_line(r"^controller ready again", 30)
+            up.arm()
+        code, said = up.finish()
+    finally:
+        up.close()
+    assert code == (0 if fault == "stop" else 1), said
+    rec = open_recording(tmp_path / "fx.mcap")
     states = rec.stream("hil/fx/plant/state")
-    assert rec.truncated and set(states["arm_state"]) == {"ARMED"} and len(states) > 100
+    runs = [v for v, _a, _b in segments(list(states["arm_state"]))]
+    not_armed_is_still(states)
+    if service == "agent":
+        assert "agent of host h1 gone: its services run on unsupervised" in said, said
+    if service == "agent" and fault in ("kill", "restart"):
+        for name in ("recorder", "platform", "plant", "controller"):
+            assert f"FAILED: {name} on host h1 not stopped: its agent did not answer" in said, said
+        assert rec.truncated and "SAFE" not in runs and len(states) > 100  # the loop ran on; nobody closed the file
+        if fault == "restart":
+            assert "agent of host h1 back (it does not know the services its predecessor started)" in said, said
+    elif service == "agent":  # stopped 2 s: gone, back, and it stops its services at the end
+        assert "agent of host h1 back" in said and "not stopped" not in said, said
+        assert not rec.truncated and "SAFE" not in runs, runs
+    elif case == "real-time-controller-restart":
+        assert re.search(r"controller on h1 exited with -9; restarting", said), said
+        assert runs[:4] == ["DISARMED", "ARMED", "SAFE", "ARMED"], runs  # SAFE until the operator's arm
+        assert "hil up: FAILED: SAFE at t" in said, said
+    elif case == "lockstep-controller-restart":  # the run ends at the tick, before the agent's restart matters
+        assert re.search(r"run aborted at tick \d+: liveliness_lost: controller gone", said) and runs[-1] == "SAFE", said
+    elif case == "real-time-recorder-restart":
+        assert "FAILED: the recording is split: the recorder was restarted 1 time(s)" in said, said
+        assert rec.truncated and "SAFE" not in runs
+        second = open_recording(tmp_path / "fx.restart1.mcap")
+        later = np.asarray(second.stream("hil/fx/plant/state")["header.seq"])
+        # The new file starts with what the publishers' caches still held (measured: from seq 0 to 2.7 s after
+        # the first file's end), then runs gapless to the session's end; the gap between the files is the
+        # loss the FAILED line states.
+        gapless(second, "fx")
+        assert len(later) and later[-1] == round(RT_DURATION_S / DT) - 1, (later[0], later[-1])
+    elif case == "real-time-router-restart":
+        assert said.count("ready again") >= 4 and runs[:4] == ["DISARMED", "ARMED", "SAFE", "ARMED"], said
+        assert "hil up: FAILED: SAFE at t" in said, said
+        gapless(rec, "fx")
+    else:
+        raise AssertionError(f"{case}: no check written")
