@@ -168,6 +168,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     exits: list[proto.ProcessEvent] = []  # agents' exit events, read by check()
     exits_lock = threading.Lock()
     recorder_restarts: list[int] = []  # a restarted recorder writes a new file: the session's record is split
+    agents_gone: set[str] = set()  # hosts whose agent went away during the session (and is not back)
     try:
         node, tick_pub = open_runner_node(session, m.operator_endpoints(), mode, inbox, say)
     except Exception as exc:  # zenoh: router unreachable, credentials refused
@@ -207,7 +208,6 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                     recorder_restarts.append(ev.restarts)
 
         agents.subscribe_events(on_agent_event)
-        agents_gone: set[str] = set()  # hosts whose agent went away during the session
 
         def on_agent_token(host: str, alive: bool) -> None:  # the loop does not need its agent: said, not ended
             if host not in m.hosts_in_use():
@@ -267,7 +267,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
         if str(exc) not in failures:
             failures.append(str(exc))
     finally:
-        exit_codes = stop_services(agents, m, tracked, say)
+        exit_codes = stop_services(agents, m, tracked, say, gone=agents_gone)
         node.close()
     if recorder_restarts:
         files = [str(out_path)] + [restarted_out(str(out_path), k) for k in recorder_restarts]
@@ -297,8 +297,10 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                       metrics, events, exit_codes, verdict=verdict)
 
 
-def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say) -> dict[str, int | None]:
-    """Stop what was started: the recorder after the others (it records their last words)."""
+def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say, gone: set[str] = frozenset()
+                  ) -> dict[str, int | None]:
+    """Stop what was started: the recorder after the others (it records their last words). A host whose
+    agent is gone (`gone`) is not asked: nobody would answer, and its services' codes stay unknown."""
     codes: dict[str, int | None] = {}
     for t in tracked.values():
         t.stopping = True
@@ -307,6 +309,8 @@ def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say) -> dict
         by_host: dict[str, list[str]] = {}
         for service in group:
             by_host.setdefault(tracked[service].host, []).append(service)
+        for host in sorted(set(by_host) & set(gone)):
+            say(f"stop on {host}: its agent is gone; not stopped: {', '.join(by_host.pop(host))}")
         threads = [threading.Thread(target=_stop_on_host, args=(agents, m.session.name, host, services, codes, say))
                    for host, services in by_host.items()]
         for th in threads:
