@@ -3,8 +3,9 @@
     python -m benchmarks.hostile_inputs [--per-key 10000] [--attack-s 30] [--seed 7] [--keep FILE.mcap]
 
 `hil run paper-c --mode real-time --rt-priority` on an explicit loopback port, long enough for the attack
-(1.5 s lead, --attack-s, --tail-s). Once the plant reports t >= 1.5 s (the hostile commands' own t = 1 s is
-stale by then, as in tests/test_hostile_inputs.py) a Zenoh client of the session's router puts --per-key
+(1.5 s lead, --attack-s, --tail-s). Once the plant reports t >= 1.5 s (most hostile commands' own t = 1 s is
+stale by then, as in tests/test_hostile_inputs.py; one kind is another controller process's command of the
+session time it is sent at, from the runner's t0) a Zenoh client of the session's router puts --per-key
 messages on each key of hil.testing.hostile.INPUT_KEYS: rounds of every kind on every key, shuffled,
 paced evenly over --attack-s (0: as fast as the link takes them). The intruder's puts are BLOCK: none is
 dropped on its side, so every one reaches the router; what each service must refuse of them is counted
@@ -18,7 +19,6 @@ recording does not verify, or the attack outlasted the session.
 from __future__ import annotations
 
 import argparse
-import queue
 import random
 import re
 import subprocess
@@ -35,50 +35,28 @@ from benchmarks.proc import rss_kib
 from benchmarks.zenoh_floor import _free_loopback_port, cores
 from hil.recording.reader import open_recording
 from hil.testing import hostile
+from hil.testing.line_process import LineProcess
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 
 ROOT = Path(__file__).resolve().parent.parent
 SESSION = "local"
-LEAD_S = 1.5  # session time the attack starts at (hostile commands say t = 1 s: stale by then)
+LEAD_S = 1.5  # session time the attack starts at (hostile commands say t = 1 s, stale by then, or now)
 PROGRESS_TIMEOUT_S = 60.0  # start-up: numba's cache, the setup's envelope checks on a loaded host
 RSS_EVERY_S = 0.5
 MARGIN_S = 2.0  # session time after the attack's last message: health reports (2 Hz) count its last rejections
 
 
-class Runner:
-    """`hil run ...` in the background: its stdout lines in a queue, its stderr collected."""
+class Runner(LineProcess):
+    """`hil run ...` in the background; a line not said in time ends the benchmark with one line."""
 
     def __init__(self, argv: list[str]):
-        self.argv = argv
-        self.process = subprocess.Popen([sys.executable, "-m", "hil.cli.main", *argv], cwd=ROOT, text=True,
-                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
-        self.lines: queue.SimpleQueue = queue.SimpleQueue()
-        self.stdout: list[str] = []
-        self.stderr: list[str] = []
-        self._readers = [threading.Thread(target=self._pump, daemon=True),
-                         threading.Thread(target=lambda: self.stderr.extend(self.process.stderr), daemon=True)]
-        for reader in self._readers:
-            reader.start()
-
-    def _pump(self) -> None:
-        for line in self.process.stdout:
-            self.stdout.append(line)
-            self.lines.put(line.rstrip("\n"))
-        self.lines.put(None)  # the end: a waiter stops at once
+        super().__init__([sys.executable, "-m", "hil.cli.main", *argv])
 
     def wait_line(self, pattern: str, timeout_s: float) -> re.Match:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            try:
-                line = self.lines.get(timeout=max(0.01, deadline - time.monotonic()))
-            except queue.Empty:
-                raise SystemExit(f"hostile_inputs: no line {pattern!r} within {timeout_s:g} s:\n"
-                                 f"{self.said()}") from None
-            if line is None:
-                raise SystemExit(f"hostile_inputs: the session ended before {pattern!r}:\n{self.said()}")
-            m = re.search(pattern, line)
-            if m:
-                return m
+        try:
+            return super().wait_line(pattern, timeout_s)
+        except AssertionError as exc:
+            raise SystemExit(f"hostile_inputs: {str(exc).splitlines()[0]}") from None
 
     def progress_t(self) -> float:
         """The latest session time the runner said (its progress lines, from the plant's health), or -1."""
@@ -87,9 +65,6 @@ class Runner:
             if m:
                 return float(m.group(1))
         return -1.0
-
-    def said(self) -> str:
-        return "".join(self.stdout) + "".join(self.stderr)
 
     def finish(self, timeout_s: float) -> int:
         try:
@@ -124,8 +99,9 @@ class RssWatch:
         return {name: rss_kib(pid) or 0 for name, pid in self.pids.items()}
 
 
-def attack(endpoint: str, seed: int, n_rounds: int, attack_s: float) -> dict:
-    """Put n_rounds rounds on every input key from a client of the router, paced over attack_s (0: unpaced)."""
+def attack(endpoint: str, seed: int, n_rounds: int, attack_s: float, now_s) -> dict:
+    """Put n_rounds rounds on every input key from a client of the router, paced over attack_s (0: unpaced);
+    now_s: the session's clock (hil.testing.hostile.session_clock), for the commands of now."""
     intruder = zenoh.open(make_zenoh_config(ZenohEndpoints(mode="client", connect=(endpoint,))))
     try:
         # BLOCK: the intruder's own queue never drops one (what it sent is what reached the router)
@@ -135,7 +111,7 @@ def attack(endpoint: str, seed: int, n_rounds: int, attack_s: float) -> dict:
         interval_s = attack_s / total if attack_s > 0 else 0.0
         sent, sent_bytes, behind_s = 0, 0, 0.0
         start = time.perf_counter()
-        for flood in hostile.rounds(random.Random(seed), n_rounds):
+        for flood in hostile.rounds(random.Random(seed), n_rounds, now_s):
             for key, payload in flood:
                 if interval_s:
                     ahead_s = start + sent * interval_s - time.perf_counter()
@@ -229,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
             while float(runner.wait_line(r"progress t=([0-9.]+)", PROGRESS_TIMEOUT_S).group(1)) < LEAD_S:
                 pass
             rss = RssWatch(pids)
-            sent = attack(endpoint, args.seed, n_rounds, args.attack_s)
+            sent = attack(endpoint, args.seed, n_rounds, args.attack_s, hostile.session_clock(runner.said()))
             ended_t = runner.progress_t()
             rss_end = rss.close()
             code = runner.finish(session_s + 60.0)

@@ -80,6 +80,18 @@ def rearm_with(arm_once, timeout_s: float = 15.0) -> None:
         assert time.monotonic() < deadline, arm.stdout + arm.stderr
 
 
+def wait_running(proc: LineProcess, started: str, until_t_s: float) -> dict[str, int]:
+    """The four services' pids (from `started` lines), once the run is under way past session time until_t_s."""
+    pids = {}
+    while len(pids) < 4:
+        m = proc.wait_line(started, 90)
+        pids[m.group(1)] = int(m.group(2))
+    proc.wait_line(r"^running \d+ ticks", 60)
+    while float(proc.wait_line(r"^progress t=([0-9.]+)", 30).group(1)) < until_t_s:
+        pass
+    return pids
+
+
 class Run:
     """A `hil run` of one row: its pids (router included), the fault, and what it printed."""
 
@@ -93,12 +105,7 @@ class Run:
                                    "--tick-timeout-s", str(LOCKSTEP_TICK_TIMEOUT_S))
             self.proc.endpoint = f"tcp/127.0.0.1:{port}"
         self.pids = {"router": int(self.proc.wait_line(r"^router \S+ pid=(\d+)", 30).group(1))}
-        while len(self.pids) < 5:
-            m = self.proc.wait_line(r"^started (\w+) pid=(\d+)", 30)
-            self.pids[m.group(1)] = int(m.group(2))
-        self.proc.wait_line(r"^running \d+ ticks", 60)
-        while float(self.proc.wait_line(r"^progress t=([0-9.]+)", 30).group(1)) < 1.5:
-            pass
+        self.pids |= wait_running(self.proc, r"^started (\w+) pid=(\d+)", 1.5)
 
     def fault(self, service: str, fault: str) -> None:
         pid = self.pids[service]
@@ -279,7 +286,7 @@ class Up:
 
     def __init__(self, tmp_path: Path, port: int, mode: str, duration_s: float, sets: tuple[str, ...] = ()):
         self.endpoint = f"tcp/127.0.0.1:{port}"
-        self.tmp, self.procs, self.pids = tmp_path, [], {}
+        self.tmp, self.procs = tmp_path, []
         self._lock = take_turn() if mode == RT else None  # real-time sessions of parallel workers take turns
         self.router = self.start([sys.executable, "-m", "hil.transport.router", "--listen", self.endpoint,
                                   "--lease-ms", "1000", "--site", "lab"], r"^ready ")
@@ -287,12 +294,7 @@ class Up:
                                  self.endpoint, "--log-dir", str(tmp_path / "agent")], r"^ready agent ")
         self.up = self.start([sys.executable, "-m", "hil.cli.main", "up",
                               str(_manifest(tmp_path, self.endpoint, mode, duration_s, sets))])
-        while len(self.pids) < 4:
-            m = self.up.wait_line(r"^started (\w+) on h1 pid=(\d+)", 90)
-            self.pids[m.group(1)] = int(m.group(2))
-        self.up.wait_line(r"^running \d+ ticks", 60)
-        while float(self.up.wait_line(r"^progress t=([0-9.]+)", 30).group(1)) < 1.0:
-            pass
+        self.pids = wait_running(self.up, r"^started (\w+) on h1 pid=(\d+)", 1.0)
 
     def start(self, argv: list[str], ready: str | None = None) -> LineProcess:
         proc = LineProcess(argv)
