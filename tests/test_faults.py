@@ -25,6 +25,7 @@ from test_realtime_support import (
 
 from hil.messages.heave_hil_pb2 import ValveCommand
 from hil.recording.reader import open_recording
+from hil.testing import hostile
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 from hil.transport.qos import publisher_qos
 
@@ -84,6 +85,42 @@ def test_bad_commands_are_refused_counted_and_rearm_resets_integrators(tmp_path,
     before = offset[t < safe.header.t][-1]
     after = offset[t >= armed.header.t][0]
     assert abs(before) > 5e-3 and abs(after) < 1e-3, (before, after)
+
+
+def test_another_boots_command_is_refused_and_no_refusal_hides_another(tmp_path, free_port, sessions):
+    """ARMED: a well-formed command of the current session time and measurement from another boot (a second
+    controller process) is refused, named with both boots, and never applied; then refused commands all naming
+    one measurement_seq, in a burst (so several in one period), are each counted (they were once keyed by it)."""
+    burst = 40
+    s = sessions(free_port(), tmp_path / "boot.mcap", scenario="paper-a", duration_s=5.0)
+    events = s.open_events()
+    intruder = zenoh.open(make_zenoh_config(ZenohEndpoints(mode="client", connect=(s.endpoint,))))
+    try:
+        # BLOCK: none is dropped on the way, so the adapter must count each one
+        pub = intruder.declare_publisher("hil/local/controller/command", congestion_control=zenoh.CongestionControl.BLOCK)
+        s.wait_running(until_t_s=2.0)
+        now_s = hostile.session_clock("".join(s.stdout))
+        sent_t = now_s()
+        pub.put(hostile.command_of_now(sent_t))
+        safe = events.wait("plant", "safe_entered", 5)
+        if "stale_command" in safe.detail and safe.header.t < sent_t:
+            pytest.skip(f"host stalled before the other boot's command (the adapter was SAFE already): {safe.detail}")
+        refusal = events.wait("plant", "invalid_input", 5)  # said before the SAFE it caused
+        mseq = int(now_s() / hostile.CONTROL_PERIOD_S)
+        for _ in range(burst):
+            pub.put(_command([2.0, 0.0, 0.0], now_s(), mseq))  # out of range; one measurement_seq for all
+    finally:
+        events.close()
+        intruder.close()
+    assert s.finish(40) == 0, s.stderr
+    rec = open_recording(tmp_path / "boot.mcap")
+    (controller_boot,) = {b for b in rec.stream("hil/local/controller/command")["header.boot"]
+                          if b not in hostile.HOSTILE_BOOTS}
+    assert f"from boot {hostile.RESTARTED_BOOT!r}, not the armed controller's {controller_boot!r}" in refusal.detail
+    assert "invalid_input" in safe.detail
+    states = rec.stream("hil/local/plant/state")
+    assert not np.any(np.asarray(states["u_applied"]) == hostile.HOSTILE_U)  # never on the valves
+    assert list(rec.stream("hil/local/plant/health"))[-1].rejected_inputs == 1 + burst  # each one, once
 
 
 @pytest.mark.parametrize("victim", ["controller", "platform", "plant", "recorder"])

@@ -2,7 +2,8 @@
 
 The payloads: bytes of no schema, every other stream's message, our own stream's message
 with NaN/Inf or out-of-range values or wrong shapes, a huge message, replayed and reordered sequence numbers,
-payloads of another session or another boot, each on every input key (the bytes drawn by a seeded
+payloads of another session or another boot (one a well-formed command of the current session time from
+another controller process), each on every input key (the bytes drawn by a seeded
 generator, hil.testing.hostile, which benchmarks.hostile_inputs sends 10 000 times a key; the input checks
 alone take Hypothesis-drawn bytes below). Afterwards: no service crashed, every rejection is counted in
 its service's health and said at most about once a second, the adapter applied no hostile command, the
@@ -31,9 +32,7 @@ SESSION = "local"
 
 @pytest.mark.parametrize("seed", [7])
 def test_hostile_payloads_on_every_input_crash_nothing_and_are_never_applied(tmp_path, free_port, sessions, seed):
-    """Every hostile kind on every input key (8 x 16), in a shuffled order, while the session runs."""
-    (flood,) = hostile.rounds(random.Random(seed), 1)
-    tally = hostile.tally(flood)
+    """Every hostile kind on every input key (8 x 17), in a shuffled order, while the session runs."""
     out = tmp_path / "hostile.mcap"
     s = sessions(free_port(), out, duration_s=6.0)
     intruder = zenoh.open(make_zenoh_config(ZenohEndpoints(mode="client", connect=(s.endpoint,))))
@@ -42,18 +41,23 @@ def test_hostile_payloads_on_every_input_crash_nothing_and_are_never_applied(tmp
         pubs = {k: intruder.declare_publisher(f"hil/{SESSION}/{k}", congestion_control=zenoh.CongestionControl.BLOCK)
                 for k in hostile.INPUT_KEYS}
         s.wait_running(until_t_s=1.5)
+        # Drawn as sent: the command of another boot carries the session time of its sending.
+        (flood,) = hostile.rounds(random.Random(seed), 1, now_s=hostile.session_clock("".join(s.stdout)))
+        sent = []
         for key, payload in flood:
             pubs[key].put(payload)
+            sent.append((key, payload))
         code = s.finish(60)
     finally:
         intruder.close()
+    tally = hostile.tally(sent)
     said = "".join(s.stdout) + s.stderr
     assert not hostile.crash_lines(said), said  # no service crashed
     assert code in (0, 1), said
     rec = open_recording(out)
     assert not rec.damaged, rec.damage_lines()
     d = hostile.digest(rec, SESSION)
-    assert d.hostile_applied == 0  # no hostile command ever applied
+    assert d.hostile_applied == 0  # no hostile command ever applied, not even the fresh one of another boot
     # The session's own senders: every sample, in order (the intruder's are apart or refused).
     for stream in ("plant/state", "plant/measurement"):
         own = d.own_seqs(stream)

@@ -128,3 +128,15 @@ def test_the_supervisor_wakes_for_its_tick_not_for_every_tick():
     feeder.join()
     assert len(ran) == 200
     assert len(wakes) < 20, f"{len(wakes)} wake-ups for 200 ticks"
+
+
+def test_put_new_never_replaces_an_input_nor_fills_a_tick_that_ran():
+    ran: list = []
+    join = join_of(ran)
+    join.open(2)
+    assert join.put_new(("a", 0), "first", 0)
+    assert not join.put_new(("a", 0), "second", 0)  # the first stays: the caller keeps the second elsewhere
+    join.put(("b", 1), "b1")
+    assert [(k, items) for k, items, _ in ran] == [(0, ["first", "b1"])]
+    assert not join.put_new(("a", 0), "late", 0)  # tick 0 ran: it would wait there forever
+    assert join.missing(1) == [("a", 1), ("b", 2)]

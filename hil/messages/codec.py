@@ -248,7 +248,7 @@ def command_in(payload: bytes) -> tuple[safety.CommandIn, int]:
         return safety.CommandIn(float("nan"), (), -1, f"not a heave_hil.ValveCommand: {exc}"), -1
     if not msg.HasField("header"):
         return safety.CommandIn(float("nan"), tuple(msg.u), -1, "no header"), -1
-    return safety.CommandIn(msg.header.t, tuple(msg.u), msg.header.seq), msg.measurement_seq
+    return safety.CommandIn(msg.header.t, tuple(msg.u), msg.header.seq, boot=msg.header.boot), msg.measurement_seq
 
 
 def measurement_of(msg: PlantMeasurement) -> Measurement:

@@ -14,6 +14,12 @@ deadman would turn into a spurious SAFE), a rejected command (wrong schema, NaN,
 limit, the controller's liveliness gone, or an e-stop. Nothing leaves SAFE but an operator
 arm, which also tells the controller to reset its integrators (`reset_integrators`).
 A rejected command is counted and never applied, whatever the state.
+
+Commands are taken from one controller per arm: the first command accepted while ARMED latches its
+header boot (`controller_boot`), and while ARMED a command of any other boot is rejected (counted,
+named, SAFE). Leaving ARMED forgets it (nothing is applied then, whoever sends), and the next arm
+latches anew: a restarted controller has a new boot, and its liveliness loss made the machine SAFE,
+so it needs an operator's arm anyway.
 """
 from __future__ import annotations
 
@@ -85,6 +91,7 @@ class CommandIn(NamedTuple):
     u: tuple[float, ...]  # the spools as sent (any length: checked here)
     seq: int = 0
     schema_error: str = ""
+    boot: str = ""  # header.boot of its sender (hil sim and the unit tests: "", one controller throughout)
 
 
 class SafetyInputs(NamedTuple):
@@ -95,6 +102,7 @@ class SafetyInputs(NamedTuple):
     joints: tuple[float, float, float] | None = None  # measured q1, q2 rad, q3 m
     pressures_Pa: tuple[float, ...] | None = None  # measured piston-side pressures
     fault: str = ""  # a fault the adapter's shell saw itself (e.g. a lockstep timeout), with why
+    refusal: str = ""  # why the period's rule refuses `command` beyond what this step checks (hil.safety.command_rule)
 
 
 class SafetyEvent(NamedTuple):
@@ -110,6 +118,7 @@ class SafetyState:
     armed_at_s: float | None = None  # when the last arm happened (staleness before any command)
     rejected: int = 0  # commands refused (cumulative)
     safe_reason: str = ""  # why the machine last went SAFE
+    controller_boot: str | None = None  # ARMED: the boot it takes commands from (None: the next accepted one latches)
 
 
 class SafetyOutput(NamedTuple):
@@ -137,6 +146,31 @@ def check_command(config: SafetyConfig, cmd: CommandIn) -> str:
         if abs(value) > 1.0 + config.u_tolerance:
             return f"u[{i}] = {value:.6g} is outside [-1, 1]"
     return ""
+
+
+def arms(state: SafetyState, operator: OperatorRequest | None, controller_alive: bool) -> bool:
+    """Whether this operator request arms the machine (and so clears the controller latch)."""
+    return operator is OperatorRequest.ARM and controller_alive and state.arm is not ArmState.ARMED
+
+
+def latch_after_request(state: SafetyState, operator: OperatorRequest | None, controller_alive: bool) -> str | None:
+    """The boot a period's commands are judged by once its operator request is applied (an arm or a disarm
+    forgets the controller)."""
+    if arms(state, operator, controller_alive) or operator is OperatorRequest.DISARM:
+        return None
+    return state.controller_boot
+
+
+def check_sender(controller_boot: str | None, cmd: CommandIn) -> str:
+    """Why `cmd` must be refused for its sender ("" if no boot is latched yet, or it is the latched one)."""
+    if controller_boot is None or cmd.boot == controller_boot:
+        return ""
+    return f"from boot {boot_text(cmd.boot)}, not the armed controller's {boot_text(controller_boot)}"
+
+
+def boot_text(boot: str, limit: int = 32) -> str:
+    """A boot as an event names it: quoted, and cut short (a hostile header may carry a megabyte of one)."""
+    return repr(boot if len(boot) <= limit else boot[:limit] + "...")
 
 
 def check_limits(config: SafetyConfig, joints: Sequence[float] | None, pressures: Sequence[float] | None) -> str:
@@ -179,14 +213,15 @@ def step(config: SafetyConfig, state: SafetyState, inp: SafetyInputs) -> tuple[S
     elif op is OperatorRequest.ARM:
         if not inp.controller_alive:
             events.append(SafetyEvent("info", f"arm refused at t = {inp.now_s:.4f} s: no controller alive"))
-        elif arm is not ArmState.ARMED:
+        elif arms(state, op, inp.controller_alive):
             events.append(SafetyEvent("armed", f"operator arm from {arm} at t = {inp.now_s:.4f} s; "
                                                "controller integrators reset"))
             arm, armed_at, reset = ArmState.ARMED, inp.now_s, True
             command_t, command_u = None, ZERO_U  # only a command sent after the arm (t >= armed_at) counts
+    latch = latch_after_request(state, op, inp.controller_alive)  # an arm or a disarm forgets the controller
 
     if inp.command is not None:
-        why = check_command(config, inp.command)
+        why = check_command(config, inp.command) or inp.refusal or check_sender(latch, inp.command)
         if why:
             rejected += 1
             detail = f"command seq {inp.command.seq} refused ({rejected} so far): {why}"
@@ -198,6 +233,8 @@ def step(config: SafetyConfig, state: SafetyState, inp: SafetyInputs) -> tuple[S
         else:
             command_t = inp.command.t_s
             command_u = (float(inp.command.u[0]), float(inp.command.u[1]), float(inp.command.u[2]))
+            if arm is ArmState.ARMED and latch is None:  # the first command this arm takes names its controller
+                latch = inp.command.boot
 
     if inp.fault and arm is ArmState.ARMED and fault is None:
         fault = ("lockstep_timeout" if "lockstep" in inp.fault else "info", inp.fault)
@@ -230,7 +267,7 @@ def step(config: SafetyConfig, state: SafetyState, inp: SafetyInputs) -> tuple[S
         events.append(SafetyEvent("safe_entered", f"{kind}: {detail}; valves neutral, load-holding valves closed"))
 
     armed = arm is ArmState.ARMED
-    new_state = SafetyState(arm, command_t, command_u, armed_at, rejected, reason)
+    new_state = SafetyState(arm, command_t, command_u, armed_at, rejected, reason, latch if armed else None)
     out = SafetyOutput(command_u if armed else ZERO_U, armed, arm, reset, tuple(events))
     return new_state, out
 
@@ -248,5 +285,6 @@ def config_for(setup) -> SafetyConfig:
 
 __all__ = [
     "ArmState", "OperatorRequest", "SafetyConfig", "CommandIn", "SafetyInputs", "SafetyEvent", "SafetyState",
-    "SafetyOutput", "INITIAL", "ZERO_U", "check_command", "check_limits", "step", "config_for",
+    "SafetyOutput", "INITIAL", "ZERO_U", "arms", "boot_text", "check_command", "check_sender", "check_limits",
+    "latch_after_request", "step", "config_for",
 ]

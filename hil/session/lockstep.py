@@ -181,11 +181,23 @@ class TickJoin:
 
     def put(self, key: Hashable, item: Any) -> None:
         with self._cond:
-            self._items[key] = item
-            self._arrived[key] = self._clock()
-            self._run_ready()
-            if key in self._wanted:
-                self._cond.notify_all()
+            self._put(key, item)
+
+    def put_new(self, key: Hashable, item: Any, tick: int) -> bool:
+        """`put`, unless `key` holds an item already or `tick` (the one `key` is an input of) has run: then
+        False and nothing changes, so a second input for one tick never replaces the first unseen."""
+        with self._cond:
+            if key in self._items or tick < self.next_tick:
+                return False
+            self._put(key, item)
+            return True
+
+    def _put(self, key: Hashable, item: Any) -> None:
+        self._items[key] = item
+        self._arrived[key] = self._clock()
+        self._run_ready()
+        if key in self._wanted:
+            self._cond.notify_all()
 
     def open(self, end_tick: int, first_tick: int = 0) -> None:
         """Run ticks first_tick .. end_tick - 1 as they complete (inputs put before this are kept)."""

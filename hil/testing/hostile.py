@@ -1,22 +1,25 @@
 """Hostile inputs on every key a session's services subscribe to, and what must follow from them (no Zenoh here).
 
 tests/test_hostile_inputs.py sends one round through a real-time session, benchmarks/hostile_inputs.py
-625 rounds (10 000 messages a key); both judge the outcome with the functions below, from the recording
+589 rounds (10 013 messages a key); both judge the outcome with the functions below, from the recording
 and what the runner printed. A round is one payload of every kind of KINDS on every key of INPUT_KEYS,
 shuffled (`rounds`; a seeded generator draws what a kind leaves open).
 
 The promises: no service crashes; every rejection is counted in its service's health (`refused_by` says
 which services must refuse a payload: the same checks, from hil.messages.codec, their callbacks apply) and
 said in a bounded number of invalid_input events; no hostile command reaches the valves (HOSTILE_U never
-in plant/state); the session's own senders lose no sample in the recording.
+in plant/state), not even a well-formed one of another boot at the current session time (`session_clock`);
+the session's own senders lose no sample in the recording.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import random
+import re
 import time
-from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
@@ -28,8 +31,10 @@ from hil.safety.state_machine import SafetyConfig, check_command
 
 HOSTILE_U = 0.7771  # a valve value no controller of this scenario sends: found in plant/state only if applied
 INTRUDER_BOOT = "intruder"
+RESTARTED_BOOT = "c0ffee0b0075"  # shaped like a service's boot (12 hex digits): another controller process's
 # Every boot a hostile payload carries; every other boot in a recording is one of the session's own senders.
-HOSTILE_BOOTS = frozenset({INTRUDER_BOOT, "another-session-boot", "x", ""})
+HOSTILE_BOOTS = frozenset({INTRUDER_BOOT, RESTARTED_BOOT, "another-session-boot", "x", ""})
+CONTROL_PERIOD_S = 0.005  # the shipped scenarios' control period (200 Hz): which measurement is answered now
 HUGE_BYTES = 1_000_000
 # Every key a service of the session subscribes to (the adapter, the controller, the platform, the recorder).
 INPUT_KEYS = ("controller/command", "platform/state", "plant/measurement", "lockstep/tick", "runner/start",
@@ -37,7 +42,7 @@ INPUT_KEYS = ("controller/command", "platform/state", "plant/measurement", "lock
 KINDS = ("no schema", "header cut short", "replayed or reordered seq", "NaN", "Inf", "out of range", "wrong shape",
          "names another stream", "another boot", "platform NaN or 1e9", "platform without legs",
          "measurement naming another stream", "tick without header", "health without header", "setpoint",
-         "huge")
+         "huge", "another boot, now")
 SERVICES = ("platform", "controller", "plant", "recorder")
 # Who takes each input key in a real-time session (services/*; the runner, which also listens to events, ticks
 # and plant/health, keeps no health) and the check it applies before anything else is done with the payload.
@@ -62,8 +67,32 @@ def command(seq: int, u, stream: str = "controller/command", boot: str = INTRUDE
                         measurement_seq=seq).SerializeToString()
 
 
-def hostile_payloads(rng: random.Random) -> list[bytes]:
-    """One payload of every hostile kind, in KINDS' order (random where the kind has a value to draw)."""
+def _stale_clock() -> float:
+    return 1.0
+
+
+def session_clock(said: str) -> Callable[[], float]:
+    """The session time now, from a real-time `hil run`'s line "session start t0_ns=..." in `said` (its
+    output so far); the intruder shares the runner's host, so its clock."""
+    m = re.search(r"session start t0_ns=(\d+)", said)
+    if m is None:
+        raise ValueError("no 'session start t0_ns=' line in the runner's output: not a real-time hil run (yet)")
+    t0_ns = int(m.group(1))
+    return lambda: (time.time_ns() - t0_ns) / 1e9
+
+
+def command_of_now(t_s: float, seq: int = 0) -> bytes:
+    """Well formed, fresh, answering the measurement of session time `t_s`: only its sender is wrong (another
+    controller process than the one the adapter is armed with, `seq` its own count: no gaps, as a sender's)."""
+    return ValveCommand(header=make_header(t_s, seq, RESTARTED_BOOT, time.time_ns(), stream="controller/command"),
+                        u=[HOSTILE_U] * 3, measurement_seq=max(0, int(t_s / CONTROL_PERIOD_S))).SerializeToString()
+
+
+def hostile_payloads(rng: random.Random, now_s: Callable[[], float] = _stale_clock) -> list[bytes]:
+    """One payload of every hostile kind, in KINDS' order (random where the kind has a value to draw).
+
+    now_s: the session time the "another boot, now" command carries (a session_clock); what a service must
+    refuse does not depend on it, so a tally needs no clock."""
     return [
         rng.randbytes(rng.randint(0, 64)),  # bytes of no schema
         b"\x0a\x7f" + bytes(rng.randint(0, 40)),  # a header cut short
@@ -83,16 +112,22 @@ def hostile_payloads(rng: random.Random) -> list[bytes]:
         Health(service="plant").SerializeToString(),
         Setpoint().SerializeToString(),
         bytes(HUGE_BYTES),  # huge
+        command_of_now(now_s()),  # another boot, now
     ]
 
 
-def rounds(rng: random.Random, n: int) -> Iterator[list[tuple[str, bytes]]]:
+def rounds(rng: random.Random, n: int,
+           now_s: Callable[[], float] = _stale_clock) -> Iterator[Iterator[tuple[str, bytes]]]:
     """n rounds of (key, payload): every kind on every key, shuffled within its round. Lazy: a round holds
-    8 huge payloads (8 MB), 625 rounds would hold 5 GB."""
+    8 huge payloads (8 MB), 10 000 a key would hold 5 GB; and each round is an iterator that stamps a command
+    "of now" with now_s() as it hands it out (a paced round lasts tens of ms, longer than the deadman's 15)."""
+    now = KINDS.index("another boot, now")
+    sent: defaultdict[str, itertools.count] = defaultdict(itertools.count)  # per key: each one a sender's own seq
     for _ in range(n):
-        flood = [(key, payload) for key in INPUT_KEYS for payload in hostile_payloads(rng)]
+        flood = [(key, kind, payload) for key in INPUT_KEYS for kind, payload in enumerate(hostile_payloads(rng))]
         rng.shuffle(flood)
-        yield flood
+        yield ((key, command_of_now(now_s(), next(sent[key])) if kind == now else payload)
+               for key, kind, payload in flood)
 
 
 def _raises(check, *args) -> bool:
@@ -115,6 +150,8 @@ def _refuses(service: str, key: str, payload: bytes) -> bool:
         # only on a header naming the key's stream followed by bytes that do not parse, which none is).
         return _raises(codec.check_stream, payload, key)
     if key == "controller/command":  # the adapter: undecodable, or decodable and refused by the command rule
+        # (a well-formed one of another boot is refused too, but only while ARMED: once the first refusal made the
+        # adapter SAFE it is merely not applied, so it is no rejection a tally can count on)
         return bool(check_command(_COMMAND_RULE, codec.command_in(payload)[0]))
     if key == "platform/state":
         return _raises(codec.platform_in, payload, key)

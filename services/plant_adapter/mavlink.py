@@ -5,8 +5,10 @@
 The same arm state machine (hil.safety.state_machine) and the same plant/measurement as the simulated
 backend; plant/state (ground truth) only from a rig that sends RIG_TRUTH (the emulator does, a
 real rig has none), recorded for review and never used by the loop. Each rig sample becomes measurement k
-(session time via TIMESYNC); each controller command that passes the checks while ARMED goes to the
-rig at once as SET_ACTUATOR_CONTROL_TARGET, and every rig period without one gets the held command,
+(session time via TIMESYNC); each command of the armed controller (the boot the first command after the
+arm latched, hil.safety.state_machine) that passes the checks while ARMED goes to the rig at once as
+SET_ACTUATOR_CONTROL_TARGET (the first, which latches, at the next rig sample), and every rig period
+without one gets the held command,
 so the rig's deadman sees a 200 Hz stream. Arm/disarm/e-stop are acknowledged COMMAND_LONGs. A
 sensor or HEARTBEAT timeout, an unacknowledged arm, or the rig going SAFE by itself puts the adapter
 SAFE with an event. Lockstep is refused: a physical rig cannot wait for a session clock.
@@ -66,8 +68,7 @@ class MavlinkPlant:
         self.safety = safety.INITIAL
         self.lock = threading.Lock()
         self.operator: list[safety.OperatorRequest] = []
-        self.commands: list[safety.CommandIn] = []
-        self.answered: set[int] = set()
+        self.commands: list[safety.CommandIn] = []  # every command since the last step, in arrival order
         self.controller_alive = False
         self.link = RigLink(a.rig, LinkConfig(s.rig.sensors.encoder_counts_per_rev, a.sensor_timeout_s,
                                               a.heartbeat_timeout_s), signing_key=key)
@@ -96,15 +97,19 @@ class MavlinkPlant:
     def on_command(self, r) -> None:
         cmd, mseq = codec.command_in(r.payload)
         received_ns = time.time_ns()
+        refused = safety.check_command(self.config, cmd)
         with self.lock:
             self.commands.append(cmd)
             self.commands_since_sample += 1
-            if mseq >= 0:
-                self.answered.add(mseq)
+            latch = self.safety.controller_boot
+            ours = not refused and latch is not None and cmd.boot == latch  # the armed controller's, acceptable
+            if mseq >= 0 and (ours or not refused and latch is None):  # only its controller answers a measurement
                 self.answer_ns.setdefault(mseq, received_ns)
             armed = self.safety.arm is safety.ArmState.ARMED
             fresh = self.svc.now_s - cmd.t_s <= self.config.stale_after_s if cmd.t_s == cmd.t_s else False
-        if armed and fresh and not safety.check_command(self.config, cmd):
+        # At once only from the latched controller: the first command after an arm waits for the next rig sample,
+        # whose period rule latches its boot (or refuses commands of several), then goes out as the held command.
+        if armed and fresh and ours:
             self.link.send_valves(cmd.u)  # at once: the rig applies it from its arrival
             self.forwarded = True
             self.u_held = tuple(float(v) for v in cmd.u)
@@ -127,11 +132,14 @@ class MavlinkPlant:
             alive = self.controller_alive
         before = self.safety.arm
         joints = (meas.joint_angles_rad[0], meas.joint_angles_rad[1], meas.telescope_m) if meas is not None else None
+        latched_before = self.safety.controller_boot
         with self.lock:
             d = decide_period(self.config, self.safety, now_s, cmds, operator=op, controller_alive=alive,
                               joints=joints, pressures_Pa=meas.piston_pressure_Pa if meas is not None else None,
                               fault=fault)
             self.safety = d.state
+        if latched_before is None and d.state.controller_boot is not None and d.out.arm_state is safety.ArmState.ARMED:
+            self.u_held = d.out.u_applied  # the command that latched was held back by on_command: it goes out now
         for ev in d.out.events:
             self.svc.event(ev.kind, ev.detail, now_s)
         if d.refused:

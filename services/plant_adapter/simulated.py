@@ -13,6 +13,11 @@ controller's liveliness token is watched; its loss is a fault.
 Lockstep: this service steps the session clock (hil.session.lockstep). Real-time: the wall clock
 from --t0-ns; a command that misses its period is counted as a deadline miss, and the
 staleness rule of the state machine applies on the plant's clock.
+
+Every command that arrives reaches the period rule (hil.safety.command_rule), in arrival order: in
+lockstep the first one naming a tick fills that tick's slot (a refused one is refused at that tick, the
+tick does not wait for another), any other waits in `Plant.arrivals` for the next tick; in real time they
+all wait there for the next boundary. None replaces another, so each refusal is counted.
 """
 from __future__ import annotations
 
@@ -57,6 +62,14 @@ DESCRIPTION = "plant adapter, simulated backend: the simulated rig in this proce
 CONTROLLER = "controller"
 
 
+class Arrival(NamedTuple):
+    """A command as it arrived, until a period's rule takes it."""
+
+    mseq: int  # the measurement_seq it answers (-1: undecodable)
+    cmd: safety.CommandIn
+    receive_ns: int  # when it arrived (real time: the valves switch to it from then)
+
+
 class DecidedPeriod(NamedTuple):
     """What the state machine decided for period k, kept until its plant/state goes out."""
 
@@ -89,7 +102,9 @@ class Plant:
         self.viz_geometry = (g.link1_length_m, g.link2_length_m, s.rig.payload.com_distance_m)
         self.lock = threading.Lock()
         self.operator: list[safety.OperatorRequest] = []
-        self.bad_commands: list[safety.CommandIn] = []
+        # Commands not in a lockstep tick's slot (real time: every one), in arrival order, for the next period.
+        self.arrivals: list[Arrival] = []
+        self.arrived = threading.Condition(self.lock)  # real time: the loop waits for the answer to its measurement
         self.controller_alive = False
         self.epoch_ns = time.time_ns()
         self.tick_seq = 0
@@ -102,6 +117,22 @@ class Plant:
     def take_operator(self) -> safety.OperatorRequest | None:
         with self.lock:
             return self.operator.pop(0) if self.operator else None
+
+    # -- commands (Zenoh threads put, the loop takes) ---------------------------------------
+    def arrive(self, arrival: Arrival) -> None:
+        with self.arrived:
+            self.arrivals.append(arrival)
+            self.arrived.notify_all()
+
+    def take_arrivals(self) -> list[Arrival]:
+        with self.lock:
+            taken, self.arrivals = self.arrivals, []
+        return taken
+
+    def wait_answer(self, k: int, timeout_s: float) -> bool:
+        """Real time: until a command naming measurement k is in (left for the next boundary), at most timeout_s."""
+        with self.arrived:
+            return self.arrived.wait_for(lambda: any(a.mseq == k for a in self.arrivals), timeout_s)
 
     # -- one period -------------------------------------------------------------------------
     def sense_and_publish(self, k: int, t: float, plat: PlatformState):
@@ -124,8 +155,8 @@ class Plant:
         """The state machine's step for period k: what goes on the valves over [t, t + dt]."""
         with self.lock:
             alive = self.controller_alive
-            undecodable, self.bad_commands = self.bad_commands, []
-        arrived = [*undecodable, *([command] if command is not None else [])]
+            others, self.arrivals = self.arrivals, []
+        arrived = [*(a.cmd for a in others), *([command] if command is not None else [])]
         d = decide_period(self.config, self.safety, t, arrived, operator=self.take_operator(), controller_alive=alive,
                           joints=(meas.joint_angles_rad[0], meas.joint_angles_rad[1], meas.telescope_m),
                           pressures_Pa=meas.piston_pressure_Pa, fault=fault)
@@ -185,12 +216,11 @@ def run(svc: Service) -> None:
 
     def on_command(r) -> None:
         cmd, mseq = codec.command_in(r.payload)
-        if mseq < 0:  # undecodable: the next period's state machine refuses it (and goes SAFE)
-            with plant.lock:
-                plant.bad_commands.append(cmd)
-            return
-        svc.count("seq_gaps", gaps["command"].gaps(r.key, cmd.seq))
-        inputs.put(("command", mseq), (cmd, r.receive_time_ns) if svc.time_mode == "real-time" else cmd)
+        if mseq >= 0:
+            svc.count("seq_gaps", gaps["command"].gaps(r.key, cmd.seq))
+            if ticks is not None and ticks.join.put_new(("command", mseq), cmd, mseq):
+                return  # its tick's slot: the tick runs with it (and refuses it at once if it must)
+        plant.arrive(Arrival(mseq, cmd, r.receive_time_ns))  # the next period's rule takes it with the others
 
     def on_platform(r) -> None:
         try:
@@ -372,7 +402,8 @@ class PeriodRest(NamedTuple):
     tilt: plant_model.DeckTilt
     out: safety.SafetyOutput
     events: list
-    cmds: list
+    answer_ns: int  # when the answer to measurement k - 1 arrived (0: none before boundary k)
+    received: int  # decodable commands taken at boundary k
     wake_late_s: float
 
 
@@ -443,34 +474,29 @@ class RealTimePlant:
             self.svc.event("info", f"platform/state back at t = {t:.3f} s: the last one was held for {periods} "
                                    f"periods from t = {from_t:.3f} s", t)
 
-    def commands(self, box: Mailbox) -> list[tuple[int, safety.CommandIn, int]]:
-        """(measurement_seq, command, receive ns) that arrived since the last boundary, oldest first."""
-        try:
-            items = box.take_any("command", 0.0)
-        except (LockstepTimeout, Interrupted):
-            return []
-        return [(mseq, cmd, recv_ns) for mseq, (cmd, recv_ns) in items]
-
-    def boundary(self, k: int, plat: PlatformState, plat_prev: PlatformState | None, cmds,
+    def boundary(self, k: int, plat: PlatformState, plat_prev: PlatformState | None, cmds: list[Arrival],
                  wake_late_s: float) -> "PeriodRest":
-        """Period k up to plant/measurement k; the rest goes out with `finish` (once the answer is in)."""
+        """Period k up to plant/measurement k, with the commands that arrived since boundary k - 1; the rest
+        goes out with `finish` (once the answer is in)."""
         plant, svc, cfg = self.plant, self.svc, self.plant.config
         t = tick_time_s(k, self.dt_s)
         svc.now_s = t
         with plant.lock:
             alive = plant.controller_alive
-            undecodable, plant.bad_commands = plant.bad_commands, []
         joints = pressures = None
         if k > 0:
             last = plant.last_meas
             joints = (last.joint_angles_rad[0], last.joint_angles_rad[1], last.telescope_m)
             pressures = last.piston_pressure_Pa
         u_before, lhv_before = plant.u_applied, plant.lhv_open
-        d = decide_period(cfg, plant.safety, t, [*undecodable, *(c for _m, c, _r in cmds)],
+        d = decide_period(cfg, plant.safety, t, [a.cmd for a in cmds],
                           operator=plant.take_operator(), controller_alive=alive, joints=joints, pressures_Pa=pressures)
         plant.safety, out = d.state, d.out
         events = list(out.events)
-        newest = cmds[d.applied - len(undecodable)] if d.applied >= len(undecodable) else None
+        newest = cmds[d.applied] if d.applied >= 0 else None
+        # The answer to measurement k - 1 (plant/timing k): the first that arrived and was not refused.
+        refused = set(d.refused_at)
+        answer_ns = next((a.receive_ns for i, a in enumerate(cmds) if a.mseq == k - 1 and i not in refused), 0)
         if d.refused:
             svc.count("rejected_inputs", d.refused)
         plant.u_applied, plant.lhv_open = out.u_applied, out.load_holding_open
@@ -478,7 +504,7 @@ class RealTimePlant:
             # The valves over [t_(k-1), t_k]: u_before until the newest command arrived, then the new value.
             switch = self.substeps
             if newest is not None and out.u_applied != u_before:
-                offset_ns = newest[2] - self.wall_ns(k - 1)
+                offset_ns = newest.receive_ns - self.wall_ns(k - 1)
                 switch = min(self.substeps, max(0, math.ceil(offset_ns / 1e9 / self.plant_dt_s)))
             first = plat_prev if plat_prev is not None else plat
             plant.state = advance_plant(self.svc.setup, plant.state, u_before, plant.u_applied,
@@ -492,12 +518,13 @@ class RealTimePlant:
         self.meas_publish_ns[k] = publish_ns  # the controller's answer is timed from here
         plant.last_meas = meas
         events.extend(sensor_fault_events(plant.noise.faults, t))  # published with the period's other events
-        return PeriodRest(k, t, plat, tilt, out, events, cmds, wake_late_s)
+        received = sum(1 for a in cmds if a.mseq >= 0)
+        return PeriodRest(k, t, plat, tilt, out, events, answer_ns, received, wake_late_s)
 
     def finish(self, rest: "PeriodRest") -> None:
         """What period k publishes besides its measurement: plant/state k, the scene, events, plant/timing k."""
         plant, svc = self.plant, self.svc
-        k, t, plat, tilt, out, events, cmds, wake_late_s = rest
+        k, t, plat, tilt, out, events, answer_ns, received, wake_late_s = rest
         truth = plant_model.truth(svc.setup.plant_packed, plant.state, plat.heave, tilt.angle_rad)
         plant.state_pub.put(codec.plant_state(svc.header(t, k, "plant/state"), truth, plant.u_applied,
                                               (plat.heave, plat.heave_rate, plat.heave_accel),
@@ -507,7 +534,7 @@ class RealTimePlant:
         for ev in events:
             svc.event(ev.kind, ev.detail, t)
         if k > 0:
-            self.account(k, cmds, wake_late_s)
+            self.account(k, answer_ns, received, wake_late_s)
 
     def note_lateness(self, k: int, wake_late_s: float) -> None:
         """One deadline_missed event per stall of the loop itself (woke later than the deadman's periods),
@@ -524,19 +551,18 @@ class RealTimePlant:
                                               f"{worst_s:.3f} s late (> {limit_s:.3f} s); {periods} periods ran "
                                               f"late, caught up at t = {t:.3f} s (the simulated rig froze with it)", t)
 
-    def account(self, k: int, cmds, wake_late_s: float) -> None:
-        """plant/timing k: was measurement k-1 answered before period k began, and did k begin on time
-        (within the deadman's periods)?"""
-        answer = [r for m, _c, r in cmds if m == k - 1]
-        missed = not answer or wake_late_s > self.plant.config.stale_after_s  # or the loop itself ran that late
+    def account(self, k: int, answer_ns: int, received: int, wake_late_s: float) -> None:
+        """plant/timing k: was measurement k-1 answered (answer_ns: its arrival, 0: not) before period k began,
+        and did k begin on time (within the deadman's periods)?"""
+        missed = not answer_ns or wake_late_s > self.plant.config.stale_after_s  # or the loop itself ran that late
         if missed:
             self.misses += 1
         sent_ns = self.meas_publish_ns.pop(k - 1, 0)
         for old in [i for i in self.meas_publish_ns if i < k - 8]:
             del self.meas_publish_ns[old]
         msg = LoopTiming(header=self.svc.header_msg(tick_time_s(k, self.dt_s), k, "plant/timing"), measurement_seq=k - 1,
-                         measurement_publish_ns=sent_ns, command_receive_ns=answer[0] if answer else 0,
-                         deadline_missed=missed, commands_received=len(cmds), wake_late_s=wake_late_s)
+                         measurement_publish_ns=sent_ns, command_receive_ns=answer_ns,
+                         deadline_missed=missed, commands_received=received, wake_late_s=wake_late_s)
         self.timing_pub.put(msg.SerializeToString())
 
 
@@ -558,7 +584,6 @@ def real_time(svc: Service, box: Mailbox, plant: Plant) -> None:
             break
         start = time.perf_counter()
         wake_late_s = (time.time_ns() - due_ns) / 1e9
-        cmds = rt.commands(box)
         plat = rt.platform_for(k, box)
         if plat is None:
             if (time.time_ns() - t0_ns) / 1e9 > 1.0:
@@ -569,9 +594,10 @@ def real_time(svc: Service, box: Mailbox, plant: Plant) -> None:
             svc.stop.wait(0.001)  # the platform's first state is due a period before t0
             continue
         rt.note_lateness(k, wake_late_s)
+        cmds = plant.take_arrivals()  # after the platform's wait above: a period that does not run loses none
         rest = rt.boundary(k, plat, plat_prev, cmds, wake_late_s)
         exec_s = time.perf_counter() - start
-        box.wait_for(("command", k), min(ANSWER_WAIT_S, ANSWER_WAIT_PERIODS * dt))  # the answer first (see ANSWER_WAIT_S)
+        plant.wait_answer(k, min(ANSWER_WAIT_S, ANSWER_WAIT_PERIODS * dt))  # the answer first (see ANSWER_WAIT_S)
         finish_start = time.perf_counter()
         rt.finish(rest)
         plat_prev = plat
