@@ -197,7 +197,7 @@ def _row_outcome(row, run: Run, rec, undisturbed: Path | None) -> str:  # one br
         assert run.code == 0, said
         counts = gapless(rec)
         assert counts["plant/state"] == round(RT_DURATION_S / DT)
-        assert not unexplained_safe(rec), unexplained_safe(rec)
+        assert not unexplained_safe(rec), unexplained_safe(rec)  # a stall of the host explains a SAFE, no other
         return f"all {counts['plant/state']} plant states; longest pause in log time {longest_pause_s(rec):.2f} s"
     if row.id == "real-time-platform-stop":
         assert run.code == 0, said
@@ -330,19 +330,22 @@ class Up:
             self._lock.close()
 
 
+UP_DURATION_S = {"real-time-controller-restart": 15.0}  # a new controller process: seconds to start on a busy host
 UP_CASES = ("lockstep-agent-kill", "real-time-agent-kill", "real-time-agent-stop", "lockstep-agent-stop",
             "real-time-controller-restart", "lockstep-controller-restart", "real-time-recorder-restart",
             "real-time-router-restart", "real-time-agent-restart")
 
 
 @pytest.mark.slow
+@pytest.mark.matrix  # ~3 min of agents and restarts: ./dev faults runs them, ./dev test leaves them out
 @pytest.mark.parametrize("case", UP_CASES)
 def test_up_fault(case, tmp_path, free_port):
     """Faults of what `hil up` stands on (its agent, its router) and restarts by an agent's policy."""
     mode, service, fault = case.split("-", 2) if case.startswith("lockstep") else ("real-time", *case[10:].split("-"))
     # Deadline misses are measured in benchmarks, not judged here; a SAFE is judged where the fault causes one.
     sets = ("session.max_missed_fraction=1.0",) + (("session.fail_on_unplanned_safe=false",) if fault == "stop" else ())
-    up = Up(tmp_path, free_port(), mode, RT_DURATION_S if mode == RT else 20.0, sets)
+    duration_s = UP_DURATION_S.get(case, RT_DURATION_S if mode == RT else 20.0)
+    up = Up(tmp_path, free_port(), mode, duration_s, sets)
     try:
         victim = {"agent": up.agent, "router": up.router}.get(service)
         pid = victim.process.pid if victim is not None else up.pids[service]
@@ -372,12 +375,13 @@ def test_up_fault(case, tmp_path, free_port):
     if service == "agent" and fault in ("kill", "restart"):
         for name in ("recorder", "platform", "plant", "controller"):
             assert f"FAILED: {name} on host h1 not stopped: its agent did not answer" in said, said
-        assert rec.truncated and "SAFE" not in runs and len(states) > 100  # the loop ran on; nobody closed the file
+        assert rec.truncated and len(states) > 100  # the loop ran on; nobody closed the file
+        assert "SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx"), runs  # RT: a stall may
         if fault == "restart":
             assert "agent of host h1 back (it does not know the services its predecessor started)" in said, said
     elif service == "agent":  # stopped 2 s: gone, back, and it stops its services at the end
         assert "agent of host h1 back" in said and "not stopped" not in said, said
-        assert not rec.truncated and "SAFE" not in runs, runs
+        assert not rec.truncated and ("SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx")), runs
     elif case == "real-time-controller-restart":
         assert re.search(r"controller on h1 exited with -9; restarting", said), said
         assert runs[:4] == ["DISARMED", "ARMED", "SAFE", "ARMED"], runs  # SAFE until the operator's arm
@@ -386,7 +390,7 @@ def test_up_fault(case, tmp_path, free_port):
         assert re.search(r"run aborted at tick \d+: liveliness_lost: controller gone", said) and runs[-1] == "SAFE", said
     elif case == "real-time-recorder-restart":
         assert "FAILED: the recording is split: the recorder was restarted 1 time(s)" in said, said
-        assert rec.truncated and "SAFE" not in runs
+        assert rec.truncated and not unexplained_safe(rec, "fx")
         second = open_recording(tmp_path / "fx.restart1.mcap")
         later = np.asarray(second.stream("hil/fx/plant/state")["header.seq"])
         # The new file starts with what the publishers' caches still held (measured: from seq 0 to 2.7 s after

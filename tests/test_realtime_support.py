@@ -143,16 +143,16 @@ def not_armed_is_still(states) -> None:
     assert not np.any(np.asarray(states["load_holding_open"])[idle])
 
 
-def commands_delayed(rec, t0_s: float, t1_s: float, limit_s: float = 0.005) -> bool:
+def commands_delayed(rec, t0_s: float, t1_s: float, limit_s: float = 0.005, session: str = SESSION) -> bool:
     """True if a command of session time (t0, t1] took more than limit_s from its publication to the
     recorder: the transport (router, receiving threads) was stalled then, on the path the plant shares."""
-    commands = rec.stream("hil/local/controller/command")
+    commands = rec.stream(f"hil/{session}/controller/command")
     t = np.asarray(commands["header.t"])
     transit_s = (np.asarray(commands["log_time_ns"]) - np.asarray(commands["publish_time_ns"])) / 1e9
     return bool(np.any(transit_s[(t > t0_s) & (t <= t1_s)] > limit_s))
 
 
-def unexplained_safe(rec) -> list[str]:
+def unexplained_safe(rec, session: str = SESSION) -> list[str]:
     """SAFE entries not explained by a stall of the machine itself.
 
     On a shared 2-core host the whole machine sometimes stalls for tens of ms (both the plant's
@@ -160,14 +160,14 @@ def unexplained_safe(rec) -> list[str]:
     'explained' when, within 50 ms before it, the plant's own loop woke more than one period late or
     a command took more than a period to reach the recorder (a stalled transport: seen in CI, 6 ms).
     """
-    timing = rec.stream("hil/local/plant/timing")
+    timing = rec.stream(f"hil/{session}/plant/timing")
     t = np.asarray(timing["header.t"])
     late = np.asarray(timing["wake_late_s"])
     out = []
-    for e in rec.stream("hil/local/events"):
+    for e in rec.stream(f"hil/{session}/events"):
         if e.source == "plant" and e.kind == "safe_entered" and e.detail.startswith("stale_command"):
             window = (t > e.header.t - 0.05) & (t <= e.header.t)
-            if not np.any(late[window] > 0.005) and not commands_delayed(rec, e.header.t - 0.05, e.header.t):
+            if not np.any(late[window] > 0.005) and not commands_delayed(rec, e.header.t - 0.05, e.header.t, session=session):
                 out.append(e.detail)
     return out
 

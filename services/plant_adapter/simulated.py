@@ -413,6 +413,9 @@ ANSWER_WAIT_S = 0.001
 ANSWER_WAIT_PERIODS = 0.25  # ... and never more than this share of a period
 
 
+PLATFORM_HOLD_SAID_S = 0.5  # a platform pause this long is news to the operator (its end is said)
+
+
 class RealTimePlant:
     """The simulated rig on the wall clock: one boundary per control period, t_k = t0 + k dt.
 
@@ -466,10 +469,11 @@ class RealTimePlant:
         return plat
 
     def _platform_back(self, k: int) -> None:
-        """The end of a hold: said when it lasted longer than the deadman's periods (shorter ones are counted)."""
+        """The end of a hold: said when it lasted PLATFORM_HOLD_SAID_S or more (shorter ones, a busy host's, are
+        counted in seq_gaps only: one line each would flood the events)."""
         (from_t, late_before), self.platform_hold = self.platform_hold, None
         periods = self.platform_late - late_before
-        if periods > self.plant.config.stale_periods:
+        if periods * self.dt_s >= PLATFORM_HOLD_SAID_S:
             t = tick_time_s(k, self.dt_s)
             self.svc.event("info", f"platform/state back at t = {t:.3f} s: the last one was held for {periods} "
                                    f"periods from t = {from_t:.3f} s", t)
