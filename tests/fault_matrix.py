@@ -212,6 +212,16 @@ def by_id() -> dict[str, Row]:
     return {row.id: row for row in ROWS}
 
 
+# Rows `./dev faults` shows and `./dev test` leaves out (the `matrix` marker), to keep the suite within its
+# minutes: real-time sessions take turns, ~10 s each, and these paths are shown in lockstep or elsewhere too.
+FAULTS_ONLY = frozenset({"real-time-router-kill", "real-time-recorder-kill", "real-time-recorder-stop",
+                         "real-time-platform-stop"})
+
+
+def in_suite(row: Row) -> bool:
+    return row.id not in FAULTS_ONLY and not row.proof.startswith(UP)
+
+
 def matrix_rows() -> list[Row]:
     """The rows test_fault_matrix.py shows itself."""
     return [row for row in ROWS if row.proof.startswith(HERE + "[")]
@@ -223,7 +233,7 @@ def markdown() -> str:
              "|---|---|---|---|---|---|---|---|"]
     order = {s: i for i, s in enumerate(SERVICES)}
     for row in sorted(ROWS, key=lambda r: (FAULTS.index(r.fault), order[r.service], MODES.index(r.mode))):
-        proof = f"`{row.proof}`" if row.proof else "**not yet shown**"
+        proof = (f"`{row.proof}`" + ("" if in_suite(row) else " (`./dev faults`)")) if row.proof else "**not yet shown**"
         lines.append(f"| {row.service} | {row.mode} | {row.fault} | {row.plant} | {row.recording} | {row.operator} "
                      f"| {row.rearm} | {proof} |")
     return "\n".join(lines) + "\n"

@@ -24,6 +24,7 @@ from fault_matrix import (
     RT,
     STOP_S,
     by_id,
+    in_suite,
     markdown,
     matrix_rows,
 )
@@ -248,7 +249,8 @@ def _row_outcome(row, run: Run, rec, undisturbed: Path | None) -> str:  # one br
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("row", matrix_rows(), ids=lambda row: row.id)
+@pytest.mark.parametrize("row", [pytest.param(row, id=row.id, marks=() if in_suite(row) else pytest.mark.matrix)
+                                 for row in matrix_rows()])
 def test_fault(row, tmp_path, free_port, request):
     undisturbed = request.getfixturevalue("undisturbed") if row.mode == LS else None  # only lockstep compares
     run = Run(row.mode, free_port(), tmp_path / "fault.mcap", RT_LONGER_S.get(row.id))

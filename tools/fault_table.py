@@ -33,8 +33,9 @@ names the test that shows it; this page is rendered from the same table those te
 Faults: `kill -9` (SIGKILL), `SIGSTOP 2 s` (SIGSTOP, then SIGCONT after 2 s), `restart` (by an agent of
 `hil up`, as the manifest's restart policy asks). Each row's fault comes at session time ~1.5 s of a
 `hil run paper-c` (real time: 6 s; lockstep: 8 s), or of a one-host `hil up` on loopback (the rows shown by
-`test_up_fault`: they need an agent and a router of their own and take ~3 min, so `./dev faults` runs them
-and `./dev test` leaves them out).
+`test_up_fault`, with an agent and a router of their own). `./dev faults` runs every row and renders this
+page with what they measured; `./dev test` leaves out the rows marked `./dev faults` (~4 min of sessions
+whose paths are shown in lockstep or by other tests too).
 
 {note}
 
@@ -49,8 +50,7 @@ def run_rows() -> dict[str, str]:
     with tempfile.TemporaryDirectory() as results:
         env = {**os.environ, "HIL_FAULT_RESULTS": results}
         r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "2", "-p", "no:cacheprovider",
-                            "tests/test_fault_matrix.py", "-k", "test_fault[ or test_up_fault["], check=False, cwd=ROOT,
-                           env=env)
+                            "tests/test_fault_matrix.py"], check=False, cwd=ROOT, env=env)
         if r.returncode != 0:
             raise SystemExit(f"fault_table: the matrix's tests failed (pytest exit {r.returncode}); page not written")
         return measured_from(Path(results))
