@@ -53,8 +53,9 @@ AGENT_ROWS = {mode: (
     _row("agent", mode, KILL,
          "unaffected: runs to the end (no agent is on the loop's path)",
          "torn: nobody can stop the recorder (readable up to its last flush; `hil recover`)",
-         "`agent of host h1 gone: its services run on unsupervised` at once; at the end `FAILED: <service> on "
-         "host h1 not stopped`, one per service, exit 1 (they run on, orphaned: stop them by hand)",
+         "`agent of host h1 gone (the agent, or its link): its services run on unsupervised` at once; at the end "
+         "`FAILED: <service> on host h1 not stopped`, one per service, exit 1 (they run on, orphaned: stop them "
+         "by hand)",
          "not needed",
          f"{UP}[{mode}-agent-kill]"),
     _row("agent", mode, STOP,
@@ -196,8 +197,8 @@ ROWS: tuple[Row, ...] = (
     _row("agent", RT, RESTART,
          "unaffected: runs to the end",
          "torn: the new agent does not know its predecessor's services, so nobody stops the recorder",
-         "`agent of host h1 gone`, `agent of host h1 back (it does not know the services its predecessor "
-         "started)`; `FAILED: <service> on host h1 not stopped`, exit 1",
+         "`agent of host h1 gone`, `agent of host h1 back`; at the end `FAILED: <service> on host h1 not "
+         "stopped` (the new agent does not know them), exit 1",
          "not needed",
          f"{UP}[real-time-agent-restart]"),
     *(_row(service, LS, RESTART, NOT_YET, NOT_YET, NOT_YET, NOT_YET, "") for service in ("router", "recorder", "agent")),

@@ -373,14 +373,14 @@ def test_up_fault(case, tmp_path, free_port):
     runs = [v for v, _a, _b in segments(list(states["arm_state"]))]
     not_armed_is_still(states)
     if service == "agent":
-        assert "agent of host h1 gone: its services run on unsupervised" in said, said
+        assert "agent of host h1 gone (the agent, or its link): its services run on unsupervised" in said, said
     if service == "agent" and fault in ("kill", "restart"):
         for name in ("recorder", "platform", "plant", "controller"):
             assert f"FAILED: {name} on host h1 not stopped: its agent did not answer" in said, said
         assert rec.truncated and len(states) > 100  # the loop ran on; nobody closed the file
         assert "SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx"), runs  # RT: a stall may
         if fault == "restart":
-            assert "agent of host h1 back (it does not know the services its predecessor started)" in said, said
+            assert "agent of host h1 back" in said, said
     elif service == "agent":  # stopped 2 s: gone, back, and it stops its services at the end
         assert "agent of host h1 back" in said and "not stopped" not in said, said
         assert not rec.truncated and ("SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx")), runs

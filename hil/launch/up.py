@@ -28,7 +28,7 @@ from hil.launch import protocol as proto
 from hil.launch.manifest import Manifest, load_manifest
 from hil.launch.policy import restarted_out, start_levels
 from hil.review import metrics as metrics_mod
-from hil.session.processes import STOP_ORDER, SessionFailed
+from hil.session.processes import STOP_ORDER, SessionFailed, say_line
 from hil.session.run import (
     RunOutcome,
     drive_run,
@@ -151,7 +151,7 @@ def check_agents(agents, m: Manifest) -> None:
 
 
 def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None = None) -> RunOutcome:
-    say = (lambda line: print(line, flush=True)) if verbose else (lambda _line: None)
+    say = say_line if verbose else (lambda _line: None)  # whole lines: Zenoh callbacks say things too
     m = load_manifest(manifest_path)
     from hil.scenario.build import build
     from hil.scenario.schema import load_scenario
@@ -214,11 +214,12 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                 return
             if not alive and host not in agents_gone:
                 agents_gone.add(host)
-                say(f"agent of host {host} gone: its services run on unsupervised (an exit of theirs is no longer "
-                    "reported, and they cannot be stopped until it is back)")
+                say(f"agent of host {host} gone (the agent, or its link): its services run on unsupervised (an exit "
+                    "of theirs is not reported, and they cannot be stopped until it is back)")
             elif alive and host in agents_gone:
                 agents_gone.discard(host)
-                say(f"agent of host {host} back (it does not know the services its predecessor started)")
+                say(f"agent of host {host} back (a restarted agent does not know the services its predecessor "
+                    "started: `hil up` says so when it stops them)")
 
         agents.watch_tokens(on_agent_token)
 
