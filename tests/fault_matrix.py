@@ -201,7 +201,26 @@ ROWS: tuple[Row, ...] = (
          "stopped` (the new agent does not know them), exit 1",
          "not needed",
          f"{UP}[real-time-agent-restart]"),
-    *(_row(service, LS, RESTART, NOT_YET, NOT_YET, NOT_YET, NOT_YET, "") for service in ("router", "recorder", "agent")),
+    _row("router", LS, RESTART,
+         "SAFE at the tick (liveliness_lost); every service reconnects, but the tick in flight is lost with the "
+         "router, so the run cannot go on",
+         "closed cleanly; ends at the router's death",
+         "`ready again` for each, then lockstep timeout alarms; `FAILED: lockstep timeout alarm ...`, exit 1",
+         "no: a new session",
+         f"{UP}[lockstep-router-restart]"),
+    _row("recorder", LS, RESTART,
+         "unaffected: the run does not wait for a recorder",
+         "the first file torn; `<out>.restart1.mcap` holds what the caches still held and what came after it "
+         "was ready, gapless (measured: 372 and 384 of 4000 plant states: a lockstep run outruns a new recorder)",
+         "`recorder restarted on h1`; `FAILED: the recording is split ...`, exit 1",
+         "not needed",
+         f"{UP}[lockstep-recorder-restart]"),
+    _row("agent", LS, RESTART,
+         "unaffected: runs to the end",
+         "torn: the new agent does not know its predecessor's services, so nobody stops the recorder",
+         "`agent of host h1 gone`; at the end `FAILED: <service> on host h1 not stopped`, exit 1",
+         "not needed",
+         f"{UP}[lockstep-agent-restart]"),
 )
 
 STOP_NOTE = (f"The lockstep SIGSTOP rows run with a tick timeout of {LOCKSTEP_TICK_TIMEOUT_S:g} s: a stop longer "

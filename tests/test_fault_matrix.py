@@ -335,7 +335,8 @@ class Up:
 UP_DURATION_S = {"real-time-controller-restart": 15.0}  # a new controller process: seconds to start on a busy host
 UP_CASES = ("lockstep-agent-kill", "real-time-agent-kill", "real-time-agent-stop", "lockstep-agent-stop",
             "real-time-controller-restart", "lockstep-controller-restart", "real-time-recorder-restart",
-            "real-time-router-restart", "real-time-agent-restart")
+            "real-time-router-restart", "real-time-agent-restart", "lockstep-router-restart",
+            "lockstep-recorder-restart", "lockstep-agent-restart")
 
 
 @pytest.mark.slow
@@ -379,7 +380,7 @@ def test_up_fault(case, tmp_path, free_port):
             assert f"FAILED: {name} on host h1 not stopped: its agent did not answer" in said, said
         assert rec.truncated and len(states) > 100  # the loop ran on; nobody closed the file
         assert "SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx"), runs  # RT: a stall may
-        if fault == "restart":
+        if fault == "restart" and mode == RT:  # a lockstep run may end before the new agent is up
             assert "agent of host h1 back" in said, said
     elif service == "agent":  # stopped 2 s: gone, back, and it stops its services at the end
         assert "agent of host h1 back" in said and "not stopped" not in said, said
@@ -390,6 +391,13 @@ def test_up_fault(case, tmp_path, free_port):
         assert "hil up: FAILED: SAFE at t" in said, said
     elif case == "lockstep-controller-restart":  # the run ends at the tick, before the agent's restart matters
         assert re.search(r"run aborted at tick \d+: liveliness_lost: controller gone", said) and runs[-1] == "SAFE", said
+    elif case == "lockstep-router-restart":  # every token goes with the router; the tick in flight is lost
+        assert said.count("ready again") >= 4 and "SAFE" in runs, said
+        assert "lockstep timeout alarm from" in said, said
+    elif case == "lockstep-recorder-restart":
+        assert "FAILED: the recording is split: the recorder was restarted 1 time(s)" in said, said
+        assert rec.truncated and "SAFE" not in runs
+        gapless(open_recording(tmp_path / "fx.restart1.mcap"), "fx")
     elif case == "real-time-recorder-restart":
         assert "FAILED: the recording is split: the recorder was restarted 1 time(s)" in said, said
         assert rec.truncated and not unexplained_safe(rec, "fx")
