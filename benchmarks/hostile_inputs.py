@@ -219,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{wall_s:.1f} s: {sent['sent'] / wall_s:.0f} msg/s, {sent['bytes'] / 1e6 / wall_s:.0f} MB/s (at most "
               f"{sent['behind_s']:.2f} s behind the pace); last at session t = {ended_t:.1f} s of {session_s:g}",
               flush=True)
-        runner_refused = re.search(r"refused (\d+) messages on lockstep/tick in all", said)
+        runner_refused = re.search(r"refused (\d+) messages on the runner.s inputs", said)
         print(f"runner       refused {runner_refused.group(1) if runner_refused else 'at most 1'} hostile events and "
               f"ticks; exit {code}")
         print("memory       RSS MiB at the attack's start / peak / end: " + ", ".join(

@@ -45,7 +45,6 @@ KILL, STOP, RESTART = FAULTS
 GAPLESS = "every stream seq-gapless, nothing stated lost"
 PAUSED = ("pauses with the session (no tick runs without all its inputs: nothing moves); the result is "
           "bit for bit the undisturbed run's")
-NOT_YET = "not yet shown"
 OPERATOR_ONLY = ("never restarted by an agent, whatever the manifest asks (an actuator: an operator decides)")
 
 UP = "test_fault_matrix.py::test_up_fault"

@@ -151,10 +151,6 @@ def events_of(rec) -> list[tuple[float, str, str, str]]:
     return [(e.header.t, e.source, e.kind, e.detail) for e in rec.stream("hil/local/events")]
 
 
-def session_t(rec, wall_ns: int) -> float:
-    return (wall_ns - rec.stream("hil/local/runner/start").messages[0].t0_ns) / 1e9
-
-
 def longest_pause_s(rec, stream: str = "plant/state") -> float:
     return float(np.max(np.diff(rec.stream(f"hil/local/{stream}").log_time_ns)) / 1e9)
 

@@ -38,7 +38,7 @@ class Session(HilProcess):
     """A real-time `hil run` in the background, with helpers to wait on what it prints."""
 
     def __init__(self, port: int, out: Path, *extra: str, scenario: str = "paper-c", duration_s: float = 6.0,
-                 rt_priority: bool = True, verdict_off: bool = True):
+                 rt_priority: bool = True):
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.out = out
         self._lock = take_turn()
@@ -47,8 +47,7 @@ class Session(HilProcess):
         argv.append("--rt-priority" if rt_priority else "--no-rt-priority")
         # The tests judge a SAFE themselves (a stall of the host explains some, then they skip) and measure
         # deadlines in benchmarks: the runner's verdict on either is tested on its own (test_verdict.py).
-        if verdict_off:
-            argv += ["--set", "session.fail_on_unplanned_safe=false", "--set", "session.max_missed_fraction=1.0"]
+        argv += ["--set", "session.fail_on_unplanned_safe=false", "--set", "session.max_missed_fraction=1.0"]
         super().__init__(*argv)
 
     def open_events(self) -> "Events":

@@ -390,7 +390,7 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
     deadline = time.monotonic() + limit
     grace_until = None  # after a failure: time for the adapter to go SAFE and end the run itself
     deferred: list[str] = []  # failures that do not end the run (a recording failure under "continue")
-    refused = 0  # messages on lockstep/tick that were not ticks
+    refused = 0  # messages on the runner's inputs (events, lockstep/tick) that were not what the key carries
     finished = False
     while not finished:
         check()
@@ -430,7 +430,7 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
             refused += 1
             if refused == 1:  # a flood is said once and counted
                 say(f"refused {item} (further ones counted)")
-        elif kind == "tick" and item.phase in (PHASE_DONE, PHASE_ABORTED):
+        elif kind == "tick" and this_run_end(item):
             wall_s = time.perf_counter() - start_wall
             ticks_done = item.tick
             finished = True
@@ -444,7 +444,7 @@ def drive_run(node: Node, tick_pub, inbox, *, mode: str, n: int, dt_s: float, ar
         wall_s = time.perf_counter() - start_wall
     failures.extend(deferred)
     if refused > 1:
-        say(f"refused {refused} messages on lockstep/tick in all")
+        say(f"refused {refused} messages on the runner's inputs (events, lockstep/tick) in all")
     return ticks_done, wall_s
 
 

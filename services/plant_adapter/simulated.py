@@ -540,12 +540,16 @@ class RealTimePlant:
         if k > 0:
             self.account(k, answer_ns, received, wake_late_s)
 
+    def began_late(self, wake_late_s: float) -> bool:
+        """A period that began more than the deadman's periods late: the loop itself stalled (a missed deadline)."""
+        return wake_late_s > self.plant.config.stale_after_s
+
     def note_lateness(self, k: int, wake_late_s: float) -> None:
         """One deadline_missed event per stall of the loop itself (woke later than the deadman's periods),
         said once it has caught up: the commands stay fresh in session time, so no other rule sees it."""
         limit_s = self.plant.config.stale_after_s
         t = tick_time_s(k, self.dt_s)
-        if wake_late_s > limit_s:
+        if self.began_late(wake_late_s):
             start_t, worst_s, periods = self.stall or (t, 0.0, 0)
             self.stall = (start_t, max(worst_s, wake_late_s), periods + 1)
         elif self.stall is not None:
@@ -558,7 +562,7 @@ class RealTimePlant:
     def account(self, k: int, answer_ns: int, received: int, wake_late_s: float) -> None:
         """plant/timing k: was measurement k-1 answered (answer_ns: its arrival, 0: not) before period k began,
         and did k begin on time (within the deadman's periods)?"""
-        missed = not answer_ns or wake_late_s > self.plant.config.stale_after_s  # or the loop itself ran that late
+        missed = not answer_ns or self.began_late(wake_late_s)
         if missed:
             self.misses += 1
         sent_ns = self.meas_publish_ns.pop(k - 1, 0)
