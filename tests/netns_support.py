@@ -15,7 +15,6 @@ import os
 import re
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -171,11 +170,11 @@ def per_test(lab: Lab):
             lab.net.link_up(host)
 
 
-def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = None, gone_within_s: float = 10,
-                   cut_s: float | None = None) -> None:
+def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = None, gone_within_s: float = 10) -> None:
     """A real-time session of `manifest` (15 s: room for a slow reconnect and re-arm), rig's link cut at
-    t ~ 1 s and back: the adapter SAFE, services ready again by themselves, valves neutral until an
-    operator's `hil arm` (arm_config: its Zenoh config, secure profile), and nothing of the cut lost."""
+    t ~ 1 s until the router drops the plant's token (the lease), then back: the adapter SAFE, services
+    ready again by themselves, valves neutral until an operator's `hil arm` (arm_config: its Zenoh
+    config, secure profile), nothing of the cut lost, and no input refused a message as another stream's."""
     up = lab.hil("ops", "up", str(manifest))
     # Before session time 0 every service's clock is checked against the runner's, across hosts (the
     # namespaces share one kernel, so one clock and one host name: the offsets are ~0, and it runs).
@@ -185,13 +184,9 @@ def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = N
     while float(up.wait_line(r"^progress t=([0-9.]+)", 30).group(1)) < 1.0:
         pass
     lab.net.link_down("rig")
-    if cut_s is None:
-        up.wait_line(r"^plant readiness token gone", gone_within_s)  # the lease (1 s) runs out
-    else:  # a cut of a fixed length (the fault itself, not a wait for something)
-        threading.Event().wait(cut_s)
+    up.wait_line(r"^plant readiness token gone", gone_within_s)  # the lease (1 s) runs out
     lab.net.link_up("rig")
-    if cut_s is None:
-        up.wait_line(r"^plant ready again", 20)  # reconnected by itself
+    up.wait_line(r"^plant ready again", 20)  # reconnected by itself
     t_ready = float(up.wait_line(r"^progress t=([0-9.]+)", 30).group(1))
     arm = lab.hil("ops", "arm", "--connect", lab.endpoint(), "--session", session,
                   *(["--zenoh-config", arm_config] if arm_config else []))
@@ -225,8 +220,10 @@ def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = N
         assert len(seq) and not in_cut and not silent, (
             f"{stream}: holes (first, last seq, t before, t after) {holes}, in the cut {in_cut}, not stated "
             f"{silent}; cut at t ~ 1 s, ready again at t = {t_ready}; hil.sync loss: {loss}")
-    assert not [e.detail for e in rec.stream(f"hil/{session}/events")
-                if e.kind == "recording_loss" and cut_window[0] <= e.header.t <= cut_window[1]]
+    events = list(rec.stream(f"hil/{session}/events"))
+    assert not [e.detail for e in events if e.kind == "recording_loss" and cut_window[0] <= e.header.t <= cut_window[1]]
+    # Nothing reached an input as another stream's (after a TLS reconnect into a stale session it did).
+    assert not [e.detail for e in events if e.kind == "invalid_input"]
     # Scheduled as hil run schedules a real-time session (the manifest's default), each on its own host.
     scheduling = {e.source: e.detail for e in rec.stream(f"hil/{session}/events") if "real-time scheduling:" in e.detail}
     assert set(scheduling) == {"recorder", "controller", "platform", "plant"}, scheduling

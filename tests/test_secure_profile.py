@@ -13,7 +13,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from netns_support import HOSTS, PY, ROOT, lab_module, per_test  # noqa: F401  (fixture)
+from netns_support import HOSTS, PY, ROOT, check_link_cut, lab_module, per_test  # noqa: F401  (fixture)
 
 from hil.recording.reader import open_recording
 
@@ -145,3 +145,37 @@ def test_only_the_controller_gets_valve_commands_applied(lab):
     assert all(e.header.publish_time_ns > intruder_done_ns for e in refused), [e.detail for e in refused]
     assert len(refused) == 1, [e.detail for e in refused]
 
+
+
+def test_a_cut_tls_client_is_dropped_within_its_lease_and_gets_only_its_own_keys_back(lab):
+    """Zenoh closes a TLS link under its write lock, held by a writer blocked on the cut peer's full
+    socket: without the send buffer of hil.transport.config the router kept the cut client's session
+    until the link returned (its token never went), and right after the reconnect samples reached the
+    client under another key (41 in ~50 ms, measured; how a PlatformState once reached the adapter's
+    command subscriber). With it, the lease ends the session while the link is down, as over TCP."""
+    certs, name = lab.certs, "keyed"
+    subscriber = lab.run("rig", [PY, PROBE, "keyed-subscriber", lab.endpoint(), str(certs / "plant.json5"), name],
+                         stdin=True)
+    subscriber.wait_line(r"^subscribed", 60)
+    publisher = lab.run("ctl", [PY, PROBE, "keyed-publisher", lab.endpoint(), str(certs / "controller.json5"), name])
+    publisher.wait_line(r"^joined ", 60)
+    subscriber.wait_line(r"^receiving", 30)
+    lab.net.link_down("rig")
+    publisher.wait_line(r"^left ", 20)  # the router ended the cut client's session (its lease is 1 s)
+    lab.net.link_up("rig")
+    publisher.wait_line(r"^joined ", 30)  # reconnected by itself
+    subscriber.send("report")
+    report = subscriber.wait_line(r"^received (\d+) misrouted (\d+)", 30)
+    assert int(report.group(1)) > 0 and int(report.group(2)) == 0, report.group(0)
+
+
+def test_a_link_cut_under_the_secure_profile_loses_nothing_from_the_recording(lab):
+    """The plain profile's link-cut test, under TLS + user/password + access control: the router notices
+    the cut within the lease, the recorder's recovery queries and the publishers' caches are admitted
+    (deploy/zenoh/router-secure.json5), and nothing reaches an input as another stream."""
+    certs = lab.certs
+    manifest = lab.manifest(name="securecut", time_mode="real-time", duration_s=15.0,
+                            operator_config=str(certs / "operator.json5"),
+                            service_configs={s: str(certs / f"{s}.json5")
+                                             for s in ("recorder", "controller", "platform", "plant")})
+    check_link_cut(lab, manifest, "securecut", arm_config=str(certs / "operator.json5"))

@@ -21,6 +21,7 @@ import zenoh
 from hil.transport import keys
 from hil.transport.config import (
     DEFAULT_ROUTER_ENDPOINT,
+    TLS_SEND_BUFFER_BYTES,
     ZenohConfigError,
     ZenohEndpoints,
     add_common_flags,
@@ -87,6 +88,17 @@ def test_config_file_is_loaded_first_and_flags_override_it(tmp_path):
     assert get_json(config, "connect/endpoints") == ["tcp/127.0.0.1:7601"]  # no flag: file kept
     assert get_json(config, "scouting/multicast/enabled") is False  # project policy wins
     assert get_json(config, "transport/link/tx/lease") == 4321  # untouched tuning survives
+
+
+def test_tls_links_get_a_send_buffer_unless_the_file_sets_one(tmp_path):
+    # Why: a cut TLS peer is dropped within its lease only if no writer blocks on a full socket
+    # (tests/test_secure_profile.py shows it across namespaced hosts).
+    config = make_zenoh_config(ZenohEndpoints(mode="client", connect=("tls/127.0.0.1:7447",)))
+    assert get_json(config, "transport/link/tls/so_sndbuf") == TLS_SEND_BUFFER_BYTES
+    path = tmp_path / "zenoh.json5"
+    path.write_text('{ transport: { link: { tls: { so_sndbuf: 123456 } } } }')
+    config = make_zenoh_config(ZenohEndpoints(mode="client", connect=("tls/127.0.0.1:7447",), config_file=str(path)))
+    assert get_json(config, "transport/link/tls/so_sndbuf") == 123456
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -462,3 +474,12 @@ def test_received_reads_its_key_from_the_sample_only_when_asked():
     assert r.key == "hil/s/plant/measurement" and r.key == "hil/s/plant/measurement"
     assert Sample.reads == 1
     assert Received("a/b", b"", 0).key == "a/b"
+
+
+def test_a_kernel_cap_on_send_buffers_is_warned_of_when_it_cannot_hold_a_lease_of_traffic():
+    from hil.transport.config import tls_send_buffer_warning
+
+    assert tls_send_buffer_warning(4 * 1024 * 1024, 1000) is None  # this machine kind's default: 8 MiB
+    assert tls_send_buffer_warning(4 * 1024 * 1024, 10_000) is None  # 28 s of traffic
+    warning = tls_send_buffer_warning(212_992, 1000)  # a common distribution default: 416 KiB, 1.4 s
+    assert warning is not None and "net.core.wmem_max = 212992 B" in warning and "1000 ms lease" in warning

@@ -8,6 +8,16 @@
         the same, but connects first, prints "connected" and floods when a line arrives on stdin
         (so a test starts the process early and times the flood by a line, not by a start-up)
 
+    python tests/zenoh_probe.py keyed-subscriber ENDPOINT CONFIG SESSION
+        (role plant) holds the token hil/SESSION/@live/plant and subscribes to the KEYED streams; each
+        payload names its key, so a sample that arrives under another key is counted as misrouted;
+        prints "subscribed", "receiving" at the first sample, and on a stdin line
+        "received <n> misrouted <m> [first misrouted: ...]"
+    python tests/zenoh_probe.py keyed-publisher ENDPOINT CONFIG SESSION
+        (role controller) puts 300 B on each KEYED stream every 2 ms (~450 kB/s: more than a socket's
+        default send buffer holds within a lease) and prints "joined <t>"/"left <t>" (monotonic s) as
+        the plant's token comes and goes
+
 HIL_PROBE_CONNECT_TIMEOUT_MS: how long to keep trying the router (default: the project's client timeout).
 """
 from __future__ import annotations
@@ -19,6 +29,57 @@ import time
 
 from hil.messages.heave_hil_pb2 import ValveCommand
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
+
+
+KEYED = ("controller/command", "controller/status", "controller/health")
+
+
+def keyed_subscriber(session, name: str) -> None:
+    counts = {"received": 0, "misrouted": 0}
+    first: list[str] = []
+    receiving = threading.Event()
+    lock = threading.Lock()
+
+    def on_sample(stream: str):
+        def callback(sample) -> None:
+            got = bytes(sample.payload)[:len(stream)].decode(errors="replace")
+            with lock:
+                counts["received"] += 1
+                if got != stream:
+                    counts["misrouted"] += 1
+                    first.append(f"{got!r} on the subscriber of {stream} (key {sample.key_expr})")
+            if not receiving.is_set():
+                receiving.set()
+                print("receiving", flush=True)
+        return callback
+
+    token = session.liveliness().declare_token(f"hil/{name}/@live/plant")
+    subscribers = [session.declare_subscriber(f"hil/{name}/{stream}", on_sample(stream)) for stream in KEYED]
+    print("subscribed", flush=True)
+    sys.stdin.readline()
+    with lock:
+        print(f"received {counts['received']} misrouted {counts['misrouted']}"
+              + (f" first misrouted: {first[0]}" if first else ""), flush=True)
+    del token, subscribers
+
+
+def keyed_publisher(session, name: str) -> None:
+    t0 = time.monotonic()
+    session.liveliness().declare_subscriber(
+        f"hil/{name}/@live/plant", history=True,
+        handler=lambda s: print(f"{'joined' if s.kind == zenoh_kind().PUT else 'left'} {time.monotonic() - t0:.3f}",
+                                flush=True))
+    publishers = [(session.declare_publisher(f"hil/{name}/{stream}"), stream.encode().ljust(300, b".")) for stream in KEYED]
+    end = t0 + 120  # bounded: the test stops it long before
+    while time.monotonic() < end:
+        for publisher, payload in publishers:
+            publisher.put(payload)
+        threading.Event().wait(0.002)  # the publication rate, not synchronisation
+
+
+def zenoh_kind():
+    import zenoh
+    return zenoh.SampleKind
 
 
 def main(argv: list[str]) -> int:
@@ -36,6 +97,10 @@ def main(argv: list[str]) -> int:
         return 1
     if what == "connect":
         print("connected", flush=True)
+    elif what == "keyed-subscriber":
+        keyed_subscriber(session, argv[3])
+    elif what == "keyed-publisher":
+        keyed_publisher(session, argv[3])
     elif what in ("nan-commands", "nan-commands-on-go"):
         if what == "nan-commands-on-go":
             print("connected", flush=True)

@@ -7,6 +7,8 @@ Policy (the same for every service, the router and the benchmarks):
   too (Zenoh enables it only in routers by default);
 * endpoints are explicit; with no config file and no endpoints, the lists are set empty
   rather than left to Zenoh's defaults (which listen on every interface);
+* TLS links get a fixed send buffer (`TLS_SEND_BUFFER_BYTES`) unless the file sets one, so that a
+  cut peer is dropped within its lease (why: docs/secure-profile.md);
 * a user JSON5 file (``--zenoh-config``) is loaded first and the explicit values above and
   below override it, so TLS, ACL or tuning sections of the file survive.
 """
@@ -26,6 +28,22 @@ MODES: tuple[str, ...] = ("client", "peer", "router")
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 DEFAULT_SESSION = "default"
 CLIENT_CONNECT_TIMEOUT_MS = 6000  # how long a client keeps trying its router at start (a loaded host can take seconds)
+# Zenoh closes a TLS link under its write lock, which a writer blocked on a full socket holds while
+# the peer is cut off: the lease then cannot end the session. A buffer that holds a lease of traffic
+# (~0.3 MB/s at 200 Hz; Linux doubles it, capped by net.core.wmem_max) keeps the writer from blocking.
+TLS_SEND_BUFFER_BYTES = 4 * 1024 * 1024
+TLS_SEND_BUFFER_KEY = "transport/link/tls/so_sndbuf"
+SESSION_TRAFFIC_BYTES_PER_S = 300_000  # every stream of a 200 Hz session, as the recorder's link carries it
+
+
+def tls_send_buffer_warning(wmem_max_bytes: int, lease_ms: int) -> str | None:
+    """One line when the kernel caps a TLS link's send buffer below a lease of session traffic."""
+    effective = 2 * min(TLS_SEND_BUFFER_BYTES, wmem_max_bytes)  # Linux doubles what a socket asks for
+    if effective >= SESSION_TRAFFIC_BYTES_PER_S * lease_ms / 1000 * 1.5:  # the lease, its keep-alive period, a margin
+        return None
+    return (f"warning: net.core.wmem_max = {wmem_max_bytes} B caps a TLS link's send buffer at {effective} B, "
+            f"{effective / SESSION_TRAFFIC_BYTES_PER_S:.1f} s of a session's traffic: a client cut off for longer than "
+            f"that is not dropped after its {lease_ms} ms lease; raise it (sysctl -w net.core.wmem_max={TLS_SEND_BUFFER_BYTES})")
 
 
 class ZenohConfigError(ValueError):
@@ -98,6 +116,8 @@ def make_zenoh_config(
         put("connect/timeout_ms", CLIENT_CONNECT_TIMEOUT_MS)
         put("connect/retry", {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 2.0})
     put("timestamping/enabled", True)
+    if config.get_json(TLS_SEND_BUFFER_KEY) == "null":  # a value of the file's own is kept
+        put(TLS_SEND_BUFFER_KEY, TLS_SEND_BUFFER_BYTES)
     # No shared-memory transport: our payloads are < 1 kB, and a process that ends by os._exit (the
     # services, to skip a slow interpreter teardown) or a SIGKILL would leave its /dev/shm segment behind.
     put("transport/shared_memory/enabled", False)

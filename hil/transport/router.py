@@ -29,7 +29,7 @@ from typing import TextIO
 
 import zenoh
 
-from hil.transport.config import DEFAULT_ROUTER_ENDPOINT, ZenohEndpoints, make_zenoh_config
+from hil.transport.config import DEFAULT_ROUTER_ENDPOINT, ZenohEndpoints, make_zenoh_config, tls_send_buffer_warning
 
 READY_PREFIX = "ready "
 ROUTER_PREFIX = "hil/@router"
@@ -58,6 +58,17 @@ def _bound_locators(session: zenoh.Session, fallback: Sequence[str]) -> list[str
     except (zenoh.ZError, KeyError, ValueError):
         pass  # admin space off or unreadable: report what we were asked to listen on
     return list(fallback)
+
+
+ZENOH_DEFAULT_LEASE_MS = 10_000
+
+
+def _wmem_max_bytes() -> int:
+    try:
+        with open("/proc/sys/net/core/wmem_max") as f:
+            return int(f.read())
+    except (OSError, ValueError):
+        return 1 << 30  # not Linux, or unreadable: nothing to warn about that we could know
 
 
 def format_ready_line(zid: str, endpoints: Sequence[str]) -> str:
@@ -97,6 +108,10 @@ def run_router(
     if config_file is None:
         # With multicast off there is nothing to scout for: skip Zenoh's 500 ms wait in open.
         config.insert_json5("scouting/delay", "0")
+    if any(endpoint.startswith("tls/") for endpoint in listen):
+        warning = tls_send_buffer_warning(_wmem_max_bytes(), lease_ms or ZENOH_DEFAULT_LEASE_MS)
+        if warning:
+            print(warning, file=sys.stderr, flush=True)
 
     previous: dict[int, object] = {}
     if threading.current_thread() is threading.main_thread():
