@@ -5,6 +5,12 @@ import socket
 from collections.abc import Callable
 
 import pytest
+from hypothesis import settings
+
+# The suite proves behaviour; speed is the benchmarks'. Hypothesis's per-example deadline (200 ms)
+# fails a correct test on a loaded 2-core host (seen: 222 ms in test_trajectory), so it is off.
+settings.register_profile("suite", deadline=None)
+settings.load_profile("suite")
 
 
 def _free_loopback_port() -> int:
