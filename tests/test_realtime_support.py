@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 import zenoh
 from hil_process import ROOT, HilProcess, hil_in_process  # noqa: F401  (ROOT: re-exported for the fault tests)
@@ -75,16 +76,26 @@ class Session(HilProcess):
             self.release()
 
     def release(self) -> None:
-        """Stop the runner if it still runs: SIGINT, so it stops its services and router (a SIGKILL
-        would orphan them); SIGKILL only if it does not end."""
+        """Stop the runner if it still runs: SIGINT, so it stops its services and router; if it does not
+        end, SIGKILL to it and to every process it started (each in a session of its own, so no group
+        signal reaches them: left running, they would load the host for the tests after this one)."""
         if not self._lock.closed:
             if self.process.poll() is None:
                 self.process.send_signal(signal.SIGINT)
                 try:
                     self.process.wait(15)
                 except subprocess.TimeoutExpired:
+                    try:
+                        started = psutil.Process(self.process.pid).children(recursive=True)
+                    except psutil.NoSuchProcess:
+                        started = []
                     self.process.kill()
                     self.process.wait()
+                    for child in started:
+                        try:
+                            child.kill()
+                        except psutil.NoSuchProcess:
+                            pass
             self._lock.close()
 
     def hil(self, *args: str) -> subprocess.CompletedProcess:
