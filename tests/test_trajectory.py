@@ -100,10 +100,16 @@ def loop_response(loop: TrackingLoop, t: np.ndarray, position: np.ndarray, veloc
 
     w = 2.0 * np.pi * loop.spool_natural_freq_hz
     z, d, kp = loop.spool_damping, loop.hold_delay_s, 8.0
+    # Linear interpolation on the uniform grid by hand: np.interp's per-call cost made the solves most of
+    # the suite's CPU (the same values: both interpolate linearly between neighbouring samples).
+    t0, dt, last = float(t[0]), float(t[1] - t[0]), len(t) - 2
+    columns = [c.tolist() for c in (position, velocity, accel)]
 
     def rhs(ti, s):
         x, qr, ie, sp, spd, h = s
-        xr, vr, ar = (np.interp(ti, t, c) for c in (position, velocity, accel))
+        k = min(max(int((ti - t0) / dt), 0), last)
+        f = min(max((ti - t0) / dt - k, 0.0), 1.0)
+        xr, vr, ar = (c[k] + f * (c[k + 1] - c[k]) for c in columns)
         xd_c = vr + loop.path_lead_s * ar + kp * (xr - x)
         cmd = xd_c + loop.pid_kp_per_s * (qr - x) + loop.pid_ki_per_s2 * ie
         return [sp, xd_c, qr - x, spd, w * w * (h - sp) - 2.0 * z * w * spd, (cmd - h) / d]
