@@ -345,6 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
     from hil.cli.inject import add_parser as add_inject_parser
 
     add_inject_parser(sub)  # inject: a heave profile into a running session
+    from hil.cli.sweep import add_parsers as add_sweep_parsers
+
+    add_sweep_parsers(sub)  # sweep, operability: grids of sessions in process, and what they say
     _add_replay_parsers(sub)  # replay, view
     _add_rig_emulator_parser(sub)
 

@@ -1,0 +1,169 @@
+"""`hil sweep`: every cell checked first, then the playable ones run, rows journalled as they come.
+
+1. Plan: every cell's scenario loaded with its overrides (keys, types, ranges, events; here, at once).
+2. Check, on the engine: every cell built as a session would be, its motion against the platform's
+   envelope. A cell whose scenario cannot be built stops the sweep before anything runs, naming the
+   cell; a cell beyond the envelope is reported and recorded as `unplayable` (never dropped).
+3. Run, on the engine: the playable cells, metrics only (or --record), each row journalled as it comes,
+   with a progress bar and its ETA. A resumed sweep (same --out) checks and runs only the missing cells.
+4. The tables: one row per cell and seed, in cell order, whichever engine ran them.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from hil.sweep import results as res
+from hil.sweep.cell import Task, base_row, cell_overrides, check_cell, run_cell
+from hil.sweep.engines import Lost, make_engine
+from hil.sweep.grid import GridError, cells
+from hil.sweep.spec import SweepSpec
+
+SEA_KINDS = ("jonswap", "pm")  # random seas: a seed is a realisation
+
+
+class SweepError(ValueError):
+    """A sweep that cannot start: the message names the cell (or the argument) and what was wrong."""
+
+
+@dataclass
+class SweepOutcome:
+    rows: list[dict]
+    ran: int  # cells run this time
+    kept: int  # cells a previous run had finished
+    unplayable: int
+    failed: int
+    wall_s: float
+    engine: str
+    workers: int
+    parquet: Path
+    csv: Path
+
+
+def seed_keys(spec: SweepSpec) -> tuple[str, ...]:
+    from hil.scenario.schema import load_scenario
+
+    base = load_scenario(spec.scenario, list(spec.sets))
+    sea = base.scenario.platform.profile == "spec" and base.scenario.platform.spec is not None \
+        and base.scenario.platform.spec.kind in SEA_KINDS
+    keys = ("seed", "platform.spec.seed") if sea else ("seed",)
+    if spec.seeds:
+        clash = [a.key for a in spec.axes if a.key in keys]
+        if clash:
+            raise SweepError(f"--grid {clash[0]} and --seeds both set {clash[0]}: give one of them")
+    return keys
+
+
+def plan(spec: SweepSpec, out: Path, record: bool) -> tuple[list[Task], tuple[str, ...]]:
+    """The sweep's tasks, each cell's scenario loaded once here so a bad key or value stops it at once."""
+    from hil.config import ConfigError
+    from hil.scenario.schema import load_scenario
+
+    try:
+        keys = seed_keys(spec)
+        grid = cells(list(spec.axes), spec.seeds)
+    except (ConfigError, GridError) as exc:
+        raise SweepError(str(exc)) from None
+    tasks = []
+    for cell in grid:
+        overrides = tuple(spec.sets) + tuple(cell_overrides(cell.point, cell.seed, keys))
+        try:
+            load_scenario(spec.scenario, list(overrides))
+        except (ConfigError, ValueError) as exc:
+            raise SweepError(f"cell {cell.index} ({cell.label()}): {exc}") from None
+        record_to = str(out / "recordings" / f"cell-{cell.index:05d}.mcap") if record else ""
+        tasks.append(Task(cell.index, cell.key, cell.label(), spec.scenario, overrides, cell.point, cell.seed, record_to))
+    return tasks, keys
+
+
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _eta(done: int, total: int, elapsed_s: float) -> str:
+    if not done:
+        return "ETA -"
+    left = elapsed_s / done * (total - done)
+    return f"ETA {int(left // 60)}m{int(left % 60):02d}s"
+
+
+def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str | None = None,
+              workers: int | None = None, progress: bool = True,
+              on_row: Callable[[dict], None] | None = None) -> SweepOutcome:
+    from hil.progress import Progress
+
+    started = time.perf_counter()
+    tasks, keys = plan(spec, out, record)
+    manifest = {"scenario": spec.scenario, "sets": list(spec.sets), "seed_keys": list(keys), "source": spec.source,
+                "axes": {a.key: list(a.values) for a in spec.axes}, "seeds": spec.seeds,
+                "criteria": list(spec.criteria), "description": spec.description}
+    res.check_manifest(out, manifest)
+    journal_rows = res.read_journal(out)
+    kept = {t.key: journal_rows[t.key] for t in tasks if journal_rows.get(t.key, {}).get("status") in res.DONE}
+    todo = [t for t in tasks if t.key not in kept]
+    points = len(tasks) // max(1, spec.seeds or 1)
+    _say(f"sweep: {len(tasks)} cells ({points} points x {spec.seeds or 1} seeds) of {spec.scenario}"
+         + (f"; {len(kept)} done already in {out}, {len(todo)} to go" if kept else ""))
+    rows_by_key = dict(kept)
+    ran = 0
+    engine = make_engine(cluster, workers) if todo else None
+    journal = res.Journal(out) if todo else None
+    try:
+        if engine is not None:
+            _say(f"sweep: engine {engine.name}, {engine.workers} worker(s)")
+            checks = [None] * len(todo)
+            bar = Progress(len(todo), "check", enabled=progress)
+            for n, (i, answer) in enumerate(engine.map(check_cell, todo), 1):
+                checks[i] = answer if not isinstance(answer, Lost) else {"status": "error", "note": answer.why}
+                bar.update(n, f"{n}/{len(todo)} cells checked")
+            bar.close()
+            errors = [(t, c) for t, c in zip(todo, checks) if c["status"] == "error"]
+            if errors:
+                t, c = errors[0]
+                more = f" (and {len(errors) - 1} more cell(s))" if len(errors) > 1 else ""
+                raise SweepError(f"cell {t.index} ({t.label}): {c['note']}{more}; nothing was run")
+            unplayable = [(t, c) for t, c in zip(todo, checks) if c["status"] == "unplayable"]
+            for t, c in unplayable[:5]:
+                _say(f"sweep: cell {t.index} ({t.label}) is unplayable: {c['note']}")
+            if len(unplayable) > 5:
+                _say(f"sweep: ... {len(unplayable)} cells unplayable in all (status 'unplayable' in the results)")
+            python = [t for t, c in zip(todo, checks) if c["loop"] == "python"]
+            if python:
+                why = next(c["note"] for c in checks if c["loop"] == "python")
+                _say(f"sweep: {len(python)} cell(s) need the Python loop ({why.removeprefix('Python loop: ')}): "
+                     "they run slower than the compiled loop")
+            for t, c in unplayable:
+                row = {**base_row(t), "status": "unplayable", "note": c["note"], **c["config"]}
+                journal.append(row)
+                rows_by_key[t.key] = row
+            playable = [(t, c) for t, c in zip(todo, checks) if c["status"] == "playable"]
+            run_tasks = [t for t, _ in playable]
+            bar = Progress(len(run_tasks), "run", enabled=progress)
+            run_started = time.perf_counter()
+            for n, (i, answer) in enumerate(engine.map(run_cell, run_tasks), 1):
+                t, c = playable[i]
+                if isinstance(answer, Lost):
+                    answer = {**base_row(t), "status": "failed", "note": f"lost: {answer.why}", **c["config"]}
+                answer["loop"] = c["loop"]
+                if c["note"] and not answer["note"]:
+                    answer["note"] = c["note"]
+                journal.append(answer)
+                rows_by_key[t.key] = answer
+                ran += 1
+                if on_row is not None:
+                    on_row(answer)
+                bar.update(n, f"{n}/{len(run_tasks)} cells, {_eta(n, len(run_tasks), time.perf_counter() - run_started)}")
+            bar.close()
+    finally:
+        if journal is not None:
+            journal.close()
+        if engine is not None:
+            engine.close()
+    rows = [rows_by_key[t.key] for t in tasks]
+    parquet, csv = res.write_tables(out, rows)
+    return SweepOutcome(rows, ran, len(kept), sum(r["status"] == "unplayable" for r in rows),
+                        sum(r["status"] == "failed" for r in rows), time.perf_counter() - started,
+                        engine.name if engine else "-", engine.workers if engine else 0, parquet, csv)
