@@ -41,7 +41,7 @@ def cmd_operability(args) -> int:
     try:
         report = write_report(Path(args.results), args.criterion, scatter=args.scatter,
                               out_dir=Path(args.out_dir) if args.out_dir else None,
-                              hs_key=args.hs_key, tp_key=args.tp_key)
+                              hs_key=args.hs_key, tp_key=args.tp_key, where=args.where)
     except (OperabilityError, ResultsError) as exc:
         raise UserError(str(exc)) from None
     print(report.text)
@@ -83,4 +83,6 @@ def add_parsers(sub) -> None:
     p.add_argument("--out-dir", default=None, help="where to write (default: the results directory)")
     p.add_argument("--hs-key", default="platform.spec.hs_m", help="the grid key that is Hs (full scale, m)")
     p.add_argument("--tp-key", default="platform.spec.tp_s", help="the grid key that is Tp (full scale, s)")
+    p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
+                   help="judge the cells of one value of another grid axis, e.g. --where controller.swing_damping=off")
     p.set_defaults(func=cmd_operability)
