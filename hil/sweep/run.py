@@ -105,7 +105,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str 
     kept = {t.key: journal_rows[t.key] for t in tasks if journal_rows.get(t.key, {}).get("status") in res.DONE}
     todo = [t for t in tasks if t.key not in kept]
     points = len(tasks) // max(1, spec.seeds or 1)
-    _say(f"sweep: {len(tasks)} cells ({points} points x {spec.seeds or 1} seeds) of {spec.scenario}"
+    _say(f"sweep: {len(tasks)} cells ({points} points x {spec.seeds or 1} seed(s)) of {spec.scenario}"
          + (f"; {len(kept)} done already in {out}, {len(todo)} to go" if kept else ""))
     rows_by_key = dict(kept)
     ran = 0
