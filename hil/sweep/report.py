@@ -53,8 +53,7 @@ def heatmap_png(op: opm.Operability, title: str) -> bytes:
         if c.state in ("pass", "fail") and c.margin is not None:
             margin[op.hs_m.index(hs), op.tp_s.index(tp)] = max(-1.0, min(1.0, c.margin))
     fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=90)
-    cmap = matplotlib.colormaps["RdYlGn"].copy()
-    cmap.set_bad("#d0d0d0")
+    cmap = matplotlib.colormaps["RdYlGn"].with_extremes(bad="#d0d0d0")  # unknown cells grey
     image = ax.imshow(np.ma.masked_invalid(margin), origin="lower", cmap=cmap, vmin=-1.0, vmax=1.0, aspect="auto",
                       extent=(-0.5, nx - 0.5, -0.5, ny - 0.5))
     for (hs, tp), c in op.cells.items():
