@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import reader_speed, sim_speed, zenoh_floor
+from benchmarks import reader_speed, sim_speed, sweep_speed, zenoh_floor
 
 
 def main() -> int:
@@ -16,6 +16,8 @@ def main() -> int:
     zenoh_floor.main(["--runs", "3"])
     print()
     reader_speed.main(["--runs", "5"])
+    print()
+    sweep_speed.main(["--runs", "3"])
     return 0
 
 
