@@ -27,7 +27,7 @@ def lint(root: Path) -> subprocess.CompletedProcess:
 def test_the_repository_keeps_every_contract():
     done = lint(ROOT)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
-    assert "Contracts: 4 kept, 0 broken." in done.stdout
+    assert "Contracts: 5 kept, 0 broken." in done.stdout
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +46,8 @@ def copy(tmp_path_factory) -> Path:
     ("hil/plant/model.py", "from crane_controller import cylinders", "The simulated rig computes its own geometry"),
     ("hil/review/metrics.py", "from services import _shell", "The testbed's library never imports a service"),
     ("hil/transport/keys.py", "from hil.session import run", "No import cycles among the siblings"),
+    ("hil/sweep/run.py", "import distributed", "Only the sweep's engines talk to Dask"),
+    ("hil/sweep/operability.py", "import mcap", "The pure cores import no middleware"),
 ])
 def test_a_forbidden_import_breaks_its_contract(copy, module, line, broken):
     path = copy / module

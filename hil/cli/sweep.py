@@ -4,9 +4,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+USAGE_EXIT = 2  # bad input: one line, as hil.cli.main prints its UserError
+
+
+def _refuse(exc: Exception) -> int:
+    print(f"hil: error: {exc}", file=sys.stderr)
+    return USAGE_EXIT
+
 
 def cmd_sweep(args) -> int:
-    from hil.cli.main import UserError
     from hil.sweep.engines import EngineError
     from hil.sweep.grid import GridError
     from hil.sweep.results import ResultsError
@@ -20,7 +26,7 @@ def cmd_sweep(args) -> int:
         outcome = run_sweep(spec, Path(args.out), record=args.record, cluster=args.cluster, workers=args.workers,
                             progress=not args.quiet)
     except (GridError, SweepError, EngineError, ResultsError) as exc:
-        raise UserError(str(exc)) from None
+        return _refuse(exc)
     rate = f", {outcome.ran / outcome.wall_s:.2f} cells/s" if outcome.ran else ""
     print(f"sweep: {len(outcome.rows)} cells: {outcome.ran} run on {outcome.engine} ({outcome.workers} worker(s)), "
           f"{outcome.kept} kept from before, {outcome.unplayable} unplayable, {outcome.failed} failed; "
@@ -33,7 +39,6 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_operability(args) -> int:
-    from hil.cli.main import UserError
     from hil.sweep.operability import OperabilityError
     from hil.sweep.report import write_report
     from hil.sweep.results import ResultsError
@@ -43,7 +48,7 @@ def cmd_operability(args) -> int:
                               out_dir=Path(args.out_dir) if args.out_dir else None,
                               hs_key=args.hs_key, tp_key=args.tp_key, where=args.where)
     except (OperabilityError, ResultsError) as exc:
-        raise UserError(str(exc)) from None
+        return _refuse(exc)
     print(report.text)
     for path in report.written:
         print(f"wrote {path}")
