@@ -28,9 +28,9 @@ from hil.sweep.spec import from_command_line
 def sweep_spec(cells: int, duration_s: float):
     gains = 2
     amplitudes = max(1, cells // gains)
-    step = 0.1 / max(1, amplitudes - 1)
-    return from_command_line("paper-c", [f"platform.amplitude_m=0.05:{0.05 + step * (amplitudes - 1):.6f}:{step:.6f}",
-                                         "controller.kp_per_s=6,8"], None, [f"duration_s={duration_s}"])
+    values = ",".join(f"{0.05 + 0.1 * i / max(1, amplitudes - 1):.4f}" for i in range(amplitudes))  # 0.05-0.15 m
+    return from_command_line("paper-c", [f"platform.amplitude_m={values}", "controller.kp_per_s=6,8"], None,
+                             [f"duration_s={duration_s}"])
 
 
 def one_run_s(duration_s: float, runs: int) -> float:
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     walls: dict[str, list[float]] = {}
     ran = 0
     with tempfile.TemporaryDirectory() as tmp, LocalCluster(n_workers=n_cores, threads_per_worker=1, processes=True,
-                                                            host="127.0.0.1", dashboard_address=None) as lc:
+                                                            host="127.0.0.1", dashboard_address="127.0.0.1:0") as lc:
         root = Path(tmp)
         timed_sweep(spec, root, "warm", cluster=lc.scheduler_address)  # the running cluster's workers load kernels
         for _ in range(args.runs):  # interleaved: a busy spell of the machine weighs on every engine alike

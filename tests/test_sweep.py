@@ -186,7 +186,8 @@ def cluster():
     """A real Dask LocalCluster on loopback, two single-threaded worker processes (each with its nanny)."""
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as lc:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0") as lc:
         with Client(lc) as client:
             yield lc, client
 

@@ -77,9 +77,9 @@ class DaskEngine:
 
         self.cluster = None
         try:
-            if address is None:
+            if address is None:  # its scheduler's HTTP server too on a free loopback port: no fixed port, no other address
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=None, silence_logs=logging.ERROR)
+                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
                 self.client = Client(self.cluster, timeout="30s")
             else:
                 self.client = Client(address, timeout="30s")
