@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 from decimal import Decimal
 from pathlib import Path
@@ -210,3 +211,14 @@ def test_a_killed_worker_costs_no_cell_and_duplicates_none(serial, tmp_path, clu
     journal = [json.loads(ln) for ln in (tmp_path / JOURNAL).read_text().splitlines()]
     assert sorted(r["cell"] for r in journal) == list(range(8))  # each exactly once, the lost ones rerun elsewhere
     assert table(tmp_path).equals(table(serial))  # and each is the cell's own result
+
+
+def test_record_writes_each_cells_mcap_with_the_rows_metrics(tmp_path):
+    done = hil_in_process("sweep", "paper-c", "--grid", "controller.kp_per_s=6", *SHORT, "--record", "--workers", "1",
+                          "--out", str(tmp_path), "--quiet")
+    assert done.returncode == 0, done
+    row = pq.read_table(tmp_path / "results.parquet").to_pylist()[0]
+    assert row["recording"] == str(tmp_path / "recordings" / "cell-00000.mcap")
+    metrics = hil_in_process("metrics", row["recording"])  # read back by the independent mcap reader
+    assert metrics.returncode == 0, metrics
+    assert re.search(rf"^C_efficiency\s+{row['C_efficiency']:.6g}$", metrics.stdout, re.M), metrics.stdout

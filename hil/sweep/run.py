@@ -83,6 +83,26 @@ def _say(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+class _Progress:
+    """A bar with the ETA on a terminal; elsewhere (a log) a line at every tenth of the cells."""
+
+    def __init__(self, total: int, label: str, enabled: bool):
+        from hil.progress import Progress
+
+        self.tty = enabled and sys.stderr.isatty()
+        self.enabled, self.total, self.label, self.said = enabled, total, label, 0
+        self.bar = Progress(total, label, enabled=self.tty)
+
+    def update(self, done: int, what: str) -> None:
+        self.bar.update(done, what)
+        if self.enabled and not self.tty and (10 * done // max(1, self.total) > self.said or done == self.total):
+            self.said = 10 * done // max(1, self.total)
+            _say(f"sweep: {self.label} {what}")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 def _eta(done: int, total: int, elapsed_s: float) -> str:
     if not done:
         return "ETA -"
@@ -93,8 +113,6 @@ def _eta(done: int, total: int, elapsed_s: float) -> str:
 def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str | None = None,
               workers: int | None = None, progress: bool = True,
               on_row: Callable[[dict], None] | None = None) -> SweepOutcome:
-    from hil.progress import Progress
-
     started = time.perf_counter()
     tasks, keys = plan(spec, out, record)
     manifest = {"scenario": spec.scenario, "sets": list(spec.sets), "seed_keys": list(keys), "source": spec.source,
@@ -115,7 +133,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str 
         if engine is not None:
             _say(f"sweep: engine {engine.name}, {engine.workers} worker(s)")
             checks = [None] * len(todo)
-            bar = Progress(len(todo), "check", enabled=progress)
+            bar = _Progress(len(todo), "check", progress)
             for n, (i, answer) in enumerate(engine.map(check_cell, todo), 1):
                 checks[i] = answer if not isinstance(answer, Lost) else {"status": "error", "note": answer.why}
                 bar.update(n, f"{n}/{len(todo)} cells checked")
@@ -141,7 +159,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str 
                 rows_by_key[t.key] = row
             playable = [(t, c) for t, c in zip(todo, checks) if c["status"] == "playable"]
             run_tasks = [t for t, _ in playable]
-            bar = Progress(len(run_tasks), "run", enabled=progress)
+            bar = _Progress(len(run_tasks), "run", progress)
             run_started = time.perf_counter()
             for n, (i, answer) in enumerate(engine.map(run_cell, run_tasks), 1):
                 t, c = playable[i]
