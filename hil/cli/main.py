@@ -366,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["router"]:  # argparse's REMAINDER refuses a leading --flag: hand the rest over as is
         return cmd_router(argparse.Namespace(rest=argv[1:]))
     args = build_parser().parse_args(argv)
-    if argv[:1] in (["run"], ["up"]):  # the commands that start services for a session
+    if argv[:1] in (["run"], ["up"], ["sweep"]):  # the commands that start services or workers
         _stop_on_signals()
     try:
         return args.func(args)

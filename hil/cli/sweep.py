@@ -27,6 +27,9 @@ def cmd_sweep(args) -> int:
                             progress=not args.quiet)
     except (GridError, SweepError, EngineError, ResultsError) as exc:
         return _refuse(exc)
+    except KeyboardInterrupt:
+        print(f"hil sweep: interrupted; the cells done are in {args.out}: the same command runs the rest", file=sys.stderr)
+        return 130
     rate = f", {outcome.ran / outcome.wall_s:.2f} cells/s" if outcome.ran else ""
     print(f"sweep: {len(outcome.rows)} cells: {outcome.ran} run on {outcome.engine} ({outcome.workers} worker(s)), "
           f"{outcome.kept} kept from before, {outcome.unplayable} unplayable, {outcome.failed} failed; "
