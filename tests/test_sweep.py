@@ -150,6 +150,7 @@ def test_the_local_pool_gives_the_serial_results_bit_for_bit(serial, tmp_path):
     assert table(tmp_path).equals(table(serial))
 
 
+@pytest.mark.slow  # a LocalCluster's workers start, import and load the kernels: ~10-20 s on a busy host
 def test_a_dask_local_cluster_gives_the_serial_results_bit_for_bit(serial, tmp_path):
     done = hil_in_process("sweep", "paper-c", *GRID, "--seeds", "2", *SHORT, "--cluster", "local", "--workers", "2",
                           "--out", str(tmp_path), "--quiet")
@@ -193,6 +194,7 @@ def cluster():
             yield lc, client
 
 
+@pytest.mark.slow
 def test_a_killed_worker_costs_no_cell_and_duplicates_none(serial, tmp_path, cluster):
     lc, client = cluster
     pids = client.run(os.getpid)  # worker address -> its process
