@@ -110,6 +110,48 @@ def _eta(done: int, total: int, elapsed_s: float) -> str:
     return f"ETA {int(left // 60)}m{int(left % 60):02d}s"
 
 
+def _check(engine, todo: list[Task], progress: bool) -> list[dict]:
+    """Every cell's check, on the engine; a cell that cannot be built stops the sweep, naming it."""
+    checks: list[dict] = [{}] * len(todo)
+    bar = _Progress(len(todo), "check", progress)
+    for n, (i, answer) in enumerate(engine.map(check_cell, todo), 1):
+        checks[i] = answer if not isinstance(answer, Lost) else {"status": "error", "note": answer.why}
+        bar.update(n, f"{n}/{len(todo)} cells checked")
+    bar.close()
+    errors = [(t, c) for t, c in zip(todo, checks) if c["status"] == "error"]
+    if errors:
+        t, c = errors[0]
+        more = f" (and {len(errors) - 1} more cell(s))" if len(errors) > 1 else ""
+        raise SweepError(f"cell {t.index} ({t.label}): {c['note']}{more}; nothing was run")
+    unplayable = [(t, c) for t, c in zip(todo, checks) if c["status"] == "unplayable"]
+    for t, c in unplayable[:5]:
+        _say(f"sweep: cell {t.index} ({t.label}) is unplayable: {c['note']}")
+    if len(unplayable) > 5:
+        _say(f"sweep: ... {len(unplayable)} cells unplayable in all (status 'unplayable' in the results)")
+    python = [c for c in checks if c["loop"] == "python"]
+    if python:
+        _say(f"sweep: {len(python)} cell(s) need the Python loop ({python[0]['note'].removeprefix('Python loop: ')}): "
+             "they run slower than the compiled loop")
+    return checks
+
+
+def _run(engine, playable: list[tuple[Task, dict]], record_row: Callable[[dict], None], progress: bool) -> int:
+    """The playable cells, on the engine; each row handed to `record_row` as it comes."""
+    bar = _Progress(len(playable), "run", progress)
+    started = time.perf_counter()
+    n = 0
+    for n, (i, answer) in enumerate(engine.map(run_cell, [t for t, _ in playable]), 1):
+        t, c = playable[i]
+        if isinstance(answer, Lost):
+            answer = {**base_row(t), "status": "failed", "note": f"lost: {answer.why}", **c["config"]}
+        answer["loop"] = c["loop"]
+        answer["note"] = answer["note"] or c["note"]
+        record_row(answer)
+        bar.update(n, f"{n}/{len(playable)} cells, {_eta(n, len(playable), time.perf_counter() - started)}")
+    bar.close()
+    return n
+
+
 def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str | None = None,
               workers: int | None = None, progress: bool = True,
               on_row: Callable[[dict], None] | None = None) -> SweepOutcome:
@@ -120,61 +162,30 @@ def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str 
                 "criteria": list(spec.criteria), "description": spec.description}
     res.check_manifest(out, manifest)
     journal_rows = res.read_journal(out)
-    kept = {t.key: journal_rows[t.key] for t in tasks if journal_rows.get(t.key, {}).get("status") in res.DONE}
-    todo = [t for t in tasks if t.key not in kept]
+    rows_by_key = {t.key: journal_rows[t.key] for t in tasks if journal_rows.get(t.key, {}).get("status") in res.DONE}
+    kept = len(rows_by_key)
+    todo = [t for t in tasks if t.key not in rows_by_key]
     points = len(tasks) // max(1, spec.seeds or 1)
     _say(f"sweep: {len(tasks)} cells ({points} points x {spec.seeds or 1} seed(s)) of {spec.scenario}"
-         + (f"; {len(kept)} done already in {out}, {len(todo)} to go" if kept else ""))
-    rows_by_key = dict(kept)
+         + (f"; {kept} done already in {out}, {len(todo)} to go" if kept else ""))
     ran = 0
     engine = make_engine(cluster, workers) if todo else None
     journal = res.Journal(out) if todo else None
+
+    def record_row(row: dict) -> None:
+        journal.append(row)
+        rows_by_key[row["cell_key"]] = row
+        if on_row is not None and row["status"] != "unplayable":
+            on_row(row)
+
     try:
         if engine is not None:
             _say(f"sweep: engine {engine.name}, {engine.workers} worker(s)")
-            checks = [None] * len(todo)
-            bar = _Progress(len(todo), "check", progress)
-            for n, (i, answer) in enumerate(engine.map(check_cell, todo), 1):
-                checks[i] = answer if not isinstance(answer, Lost) else {"status": "error", "note": answer.why}
-                bar.update(n, f"{n}/{len(todo)} cells checked")
-            bar.close()
-            errors = [(t, c) for t, c in zip(todo, checks) if c["status"] == "error"]
-            if errors:
-                t, c = errors[0]
-                more = f" (and {len(errors) - 1} more cell(s))" if len(errors) > 1 else ""
-                raise SweepError(f"cell {t.index} ({t.label}): {c['note']}{more}; nothing was run")
-            unplayable = [(t, c) for t, c in zip(todo, checks) if c["status"] == "unplayable"]
-            for t, c in unplayable[:5]:
-                _say(f"sweep: cell {t.index} ({t.label}) is unplayable: {c['note']}")
-            if len(unplayable) > 5:
-                _say(f"sweep: ... {len(unplayable)} cells unplayable in all (status 'unplayable' in the results)")
-            python = [t for t, c in zip(todo, checks) if c["loop"] == "python"]
-            if python:
-                why = next(c["note"] for c in checks if c["loop"] == "python")
-                _say(f"sweep: {len(python)} cell(s) need the Python loop ({why.removeprefix('Python loop: ')}): "
-                     "they run slower than the compiled loop")
-            for t, c in unplayable:
-                row = {**base_row(t), "status": "unplayable", "note": c["note"], **c["config"]}
-                journal.append(row)
-                rows_by_key[t.key] = row
-            playable = [(t, c) for t, c in zip(todo, checks) if c["status"] == "playable"]
-            run_tasks = [t for t, _ in playable]
-            bar = _Progress(len(run_tasks), "run", progress)
-            run_started = time.perf_counter()
-            for n, (i, answer) in enumerate(engine.map(run_cell, run_tasks), 1):
-                t, c = playable[i]
-                if isinstance(answer, Lost):
-                    answer = {**base_row(t), "status": "failed", "note": f"lost: {answer.why}", **c["config"]}
-                answer["loop"] = c["loop"]
-                if c["note"] and not answer["note"]:
-                    answer["note"] = c["note"]
-                journal.append(answer)
-                rows_by_key[t.key] = answer
-                ran += 1
-                if on_row is not None:
-                    on_row(answer)
-                bar.update(n, f"{n}/{len(run_tasks)} cells, {_eta(n, len(run_tasks), time.perf_counter() - run_started)}")
-            bar.close()
+            checks = _check(engine, todo, progress)
+            for t, c in zip(todo, checks):
+                if c["status"] == "unplayable":
+                    record_row({**base_row(t), "status": "unplayable", "note": c["note"], **c["config"]})
+            ran = _run(engine, [(t, c) for t, c in zip(todo, checks) if c["status"] == "playable"], record_row, progress)
     finally:
         if journal is not None:
             journal.close()
@@ -182,6 +193,6 @@ def run_sweep(spec: SweepSpec, out: Path, *, record: bool = False, cluster: str 
             engine.close()
     rows = [rows_by_key[t.key] for t in tasks]
     parquet, csv = res.write_tables(out, rows)
-    return SweepOutcome(rows, ran, len(kept), sum(r["status"] == "unplayable" for r in rows),
+    return SweepOutcome(rows, ran, kept, sum(r["status"] == "unplayable" for r in rows),
                         sum(r["status"] == "failed" for r in rows), time.perf_counter() - started,
                         engine.name if engine else "-", engine.workers if engine else 0, parquet, csv)
