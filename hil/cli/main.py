@@ -345,6 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
     from hil.cli.inject import add_parser as add_inject_parser
 
     add_inject_parser(sub)  # inject: a heave profile into a running session
+    from hil.cli.sweep import add_parsers as add_sweep_parsers
+
+    add_sweep_parsers(sub)  # sweep, operability: grids of sessions in process, and what they say
     _add_replay_parsers(sub)  # replay, view
     _add_rig_emulator_parser(sub)
 
@@ -363,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["router"]:  # argparse's REMAINDER refuses a leading --flag: hand the rest over as is
         return cmd_router(argparse.Namespace(rest=argv[1:]))
     args = build_parser().parse_args(argv)
-    if argv[:1] in (["run"], ["up"]):  # the commands that start services for a session
+    if argv[:1] in (["run"], ["up"], ["sweep"]):  # the commands that start services or workers
         _stop_on_signals()
     try:
         return args.func(args)
