@@ -150,13 +150,24 @@ def cmd_run(args) -> int:
         raise UserError("--rig, --platform-rig and --signing-key need --backend mavlink")
     if args.max_clock_offset_ms is not None and not args.max_clock_offset_ms > 0:
         raise UserError(f"--max-clock-offset-ms {args.max_clock_offset_ms}: expected a positive number of ms")
+    foxglove = None
+    if args.foxglove_port is not None:
+        from hil.session.run import FoxgloveServe
+
+        if not 0 <= args.foxglove_port <= 65535:
+            raise UserError(f"--foxglove-port {args.foxglove_port}: expected 0-65535")
+        if not args.foxglove_wait_s >= 0:
+            raise UserError(f"--foxglove-wait-s {args.foxglove_wait_s}: expected a number of seconds >= 0")
+        foxglove = FoxgloveServe(args.foxglove_port, args.foxglove_host, args.foxglove_wait_s)
+    elif args.foxglove_wait_s or args.foxglove_host != "127.0.0.1":
+        raise UserError("--foxglove-host and --foxglove-wait-s need --foxglove-port")
     outcome = run_session(args.scenario, args.set, mode=args.mode, out=Path(args.out) if args.out else None,
                           tick_timeout_s=args.tick_timeout_s, arm=not args.no_arm,
                           rt_priority=args.mode == "real-time" if args.rt_priority is None else args.rt_priority,
                           listen=args.listen, loop_link=args.loop_link, viewer=args.viewer, backend=args.backend,
                           rig=args.rig, platform_rig=args.platform_rig, signing_key=args.signing_key,
                           max_clock_offset_ns=None if args.max_clock_offset_ms is None
-                          else int(round(args.max_clock_offset_ms * 1e6)))
+                          else int(round(args.max_clock_offset_ms * 1e6)), foxglove=foxglove)
     print(f"{args.scenario} ({args.mode}): {outcome.ticks_done}/{outcome.ticks_total} ticks in {outcome.wall_s:.2f} s "
           f"({outcome.ticks_per_s:.0f} ticks/s), recorded to {outcome.path}")
     print_outcome(outcome)
@@ -207,6 +218,10 @@ def _replay(args, replay) -> int:
 
 
 def cmd_view(args) -> int:
+    if "--foxglove" in args.rest:  # the Foxglove WebSocket server instead of the rerun viewer
+        from hil.playback.foxglove_bridge import main as foxglove_main
+
+        return foxglove_main([a for a in args.rest if a != "--foxglove"])
     from hil.playback.live_viewer import main as viewer_main
 
     return viewer_main(args.rest)
@@ -229,7 +244,8 @@ def _add_replay_parsers(sub) -> None:
     add_common_flags(p)
     p.set_defaults(func=cmd_replay, session=None)  # --session: default the recorded session name
 
-    p = sub.add_parser("view", help="live rerun viewer of a session on Zenoh (python -m hil.playback.live_viewer --help)",
+    p = sub.add_parser("view", help="live rerun viewer of a session on Zenoh (python -m hil.playback.live_viewer --help); "
+                                    "--foxglove: serve it to Foxglove (python -m hil.playback.foxglove_bridge --help)",
                        add_help=False)
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_view)
@@ -311,6 +327,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer", nargs="?", const="", default=None, metavar="RRD_OR_URL",
                    help="stream the session to rerun while it runs (hil.playback.live_viewer, its own process): an .rrd path, "
                         "or a viewer URL (bare --viewer: rerun+http://127.0.0.1:9876/proxy; start `rerun` first)")
+    p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
+                   help="serve the session to Foxglove while it runs (hil.playback.foxglove_bridge, its own process) on "
+                        "ws://127.0.0.1:PORT (8765 is Foxglove's default; 0: any free port, printed)")
+    p.add_argument("--foxglove-host", default="127.0.0.1",
+                   help="with --foxglove-port: the address to bind (default loopback: the protocol has no login; "
+                        "from another machine use ssh -L)")
+    p.add_argument("--foxglove-wait-s", type=float, default=0.0, metavar="S",
+                   help="with --foxglove-port: before the first tick, wait up to S s for a client to subscribe")
     p.add_argument("--backend", choices=("sim", "mavlink"), default="sim",
                    help="the plant adapter's backend: the simulated rig, or the rig over MAVLink 2 (real time only; "
                         "without --rig a `hil rig-emulator` is started on loopback; docs/rig-interface.md)")

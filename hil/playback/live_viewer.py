@@ -311,27 +311,23 @@ def run_viewer(session: str, endpoints, sink: str | None, geometry_m: tuple[floa
     return logger.stats
 
 
-class ViewerProcess:
-    """The viewer as a child process (what `hil run --viewer` starts): start() waits for its ready line."""
+class ViewerChild:
+    """A viewer as a child process (its argv given): start() waits for its ready line, stop() for its summary."""
 
-    def __init__(self, session: str, connect: str, sink: str | None, scenario: str, overrides: list[str],
-                 *, ready_timeout_s: float = 30.0, stop_timeout_s: float = 15.0, extra: list[str] | None = None):
-        self.argv = [sys.executable, "-m", "hil.playback.live_viewer", "--session", session, "--connect", connect,
-                     "--scenario", scenario]
-        for item in overrides:
-            self.argv += ["--set", item]
-        if sink:
-            self.argv += ["--sink", sink]
-        self.argv += extra or []
+    def __init__(self, argv: list[str], what: str, *, ready_timeout_s: float = 30.0, stop_timeout_s: float = 15.0):
+        self.argv = argv
+        self.what = what
         self.ready_timeout_s = ready_timeout_s
         self.stop_timeout_s = stop_timeout_s
         self.process: subprocess.Popen | None = None
         self.summary = ""
+        self.ready_detail = ""  # what follows "ready " on the ready line (the Foxglove bridge's URL)
+        self.subscribed = threading.Event()  # a client subscribed to something (the Foxglove bridge says so)
         self._lines: list[str] = []
         self._ready = threading.Event()
         self._ended = threading.Event()
 
-    def start(self) -> ViewerProcess:
+    def start(self) -> ViewerChild:
         env = dict(os.environ, RERUN_ANALYTICS="0")
         self.process = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                         env=env, start_new_session=True)
@@ -340,15 +336,18 @@ class ViewerProcess:
         if not self._ready.wait(self.ready_timeout_s) or self.process.poll() is not None:
             code = self.process.poll()
             self.stop()
-            raise RuntimeError(f"live viewer not ready within {self.ready_timeout_s} s (exit {code}): "
+            raise RuntimeError(f"{self.what} not ready within {self.ready_timeout_s} s (exit {code}): "
                                + " | ".join(self._lines[-3:]))
         return self
 
     def _pump(self) -> None:
         for line in self.process.stdout:
             line = line.rstrip("\n")
-            if line == READY_LINE:
+            if line == READY_LINE or line.startswith(READY_LINE + " "):
+                self.ready_detail = line[len(READY_LINE):].strip()
                 self._ready.set()
+            elif line.startswith("subscribed "):
+                self.subscribed.set()
             elif line.startswith("done "):
                 self.summary = line[len("done "):]
         self._ready.set()  # ended before ready: start() sees the exit
@@ -375,6 +374,21 @@ class ViewerProcess:
         return self.process.returncode
 
 
+class ViewerProcess(ViewerChild):
+    """The rerun live viewer as a child process (what `hil run --viewer` starts)."""
+
+    def __init__(self, session: str, connect: str, sink: str | None, scenario: str, overrides: list[str],
+                 *, ready_timeout_s: float = 30.0, stop_timeout_s: float = 15.0, extra: list[str] | None = None):
+        argv = [sys.executable, "-m", "hil.playback.live_viewer", "--session", session, "--connect", connect,
+                "--scenario", scenario]
+        for item in overrides:
+            argv += ["--set", item]
+        if sink:
+            argv += ["--sink", sink]
+        super().__init__(argv + (extra or []), "live viewer", ready_timeout_s=ready_timeout_s,
+                         stop_timeout_s=stop_timeout_s)
+
+
 def parser() -> argparse.ArgumentParser:
     from hil.transport.config import add_common_flags
 
@@ -393,18 +407,24 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    from hil.transport.config import endpoints_from_args
-
-    args = parser().parse_args(argv)
-    if args.nice:
-        os.nice(args.nice)
-    try:  # idle class: the viewer gets a core only when the loop's processes leave it free
+def lower_own_priority(nice: int) -> None:
+    """Niceness, then the idle class for every thread: a viewer gets a core only when the loop's
+    processes leave it free (threads started later inherit it)."""
+    if nice:
+        os.nice(nice)
+    try:
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
         for tid in os.listdir("/proc/self/task"):
             os.sched_setscheduler(int(tid), os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):
         pass  # not on this OS: nice alone
+
+
+def main(argv: list[str] | None = None) -> int:
+    from hil.transport.config import endpoints_from_args
+
+    args = parser().parse_args(argv)
+    lower_own_priority(args.nice)
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())

@@ -100,7 +100,8 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                 rt_priority: bool = False, arm: bool = True, listen: str = "tcp/127.0.0.1:0",
                 loop_link: str = "router", viewer: str | None = None, backend: str = "sim",
                 rig: str | None = None, platform_rig: str | None = None,
-                signing_key: str | None = None, max_clock_offset_ns: int | None = None) -> RunOutcome:
+                signing_key: str | None = None, max_clock_offset_ns: int | None = None,
+                foxglove: FoxgloveServe | None = None) -> RunOutcome:
     """Run one session as processes; loop_link: how the services are linked (see LOOP_LINKS);
     backend "mavlink": the rig at `rig` (and the platform controller at `platform_rig`) over MAVLink,
     or a rig emulator started here when `rig` is None."""
@@ -140,11 +141,14 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
     say(f"session {session}")
     node: Node | None = None
     viewer_proc = None  # --viewer: hil.playback.live_viewer in its own process (never on the loop's path)
+    foxglove_proc = None  # --foxglove-port: hil.playback.foxglove_bridge, its own process too
     try:
         if backend == "mavlink" and rig is None:
             emulator, rig, platform_rig = start_emulator(scenario, overrides, signing_key, rt_priority, say)
         if viewer is not None:
             viewer_proc = _start_viewer(session, endpoint, viewer, scenario, overrides, say)
+        if foxglove is not None:
+            foxglove_proc = _start_foxglove(session, endpoint, foxglove, say)
         node, tick_pub = open_runner_node(session, ZenohEndpoints(mode="client", connect=(endpoint,)), mode, inbox, say)
         ready: set[str] = set()
 
@@ -187,6 +191,8 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
         running = False  # from the run's start, a recorder's exit is a recording failure (drive_run's policy)
         wait_until_ready(inbox, set(SERVICES), ready, events, failures, check_children, say=say)
         say("all services ready")
+        if foxglove_proc is not None and foxglove.wait_s > 0:
+            _wait_for_foxglove_client(foxglove_proc, foxglove.wait_s, say)
         running = True
         events_before_run = len(events)
 
@@ -207,6 +213,9 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
         if viewer_proc is not None:
             viewer_proc.stop()
             say(f"viewer: {viewer_proc.summary}")
+        if foxglove_proc is not None:
+            foxglove_proc.stop()
+            say(f"foxglove: {foxglove_proc.summary}")
         if node is not None:
             node.close()
         router.stop()
@@ -458,6 +467,36 @@ def _start_viewer(session: str, endpoint: str, viewer: str, scenario: str, overr
         raise SessionFailed(str(exc)) from exc
     say(f"started viewer pid={proc.process.pid} -> {viewer or 'the default viewer URL'}")
     return proc
+
+
+@dataclass(frozen=True)
+class FoxgloveServe:
+    """`hil run --foxglove-port`: where the Foxglove bridge serves, and how long the run waits for a client."""
+
+    port: int = 8765  # 0: any free port (the bridge says which)
+    host: str = "127.0.0.1"  # loopback unless asked: the protocol has no login
+    wait_s: float = 0.0  # > 0: before the first tick, wait up to this for a client to subscribe
+
+
+def _start_foxglove(session: str, endpoint: str, serve: FoxgloveServe, say):
+    """The Foxglove bridge, serving before any service starts (clients may connect at any time)."""
+    from hil.playback.foxglove_bridge import bridge_process
+
+    try:
+        proc = bridge_process(session, endpoint, host=serve.host, port=serve.port).start()
+    except RuntimeError as exc:
+        raise SessionFailed(str(exc)) from exc
+    say(f"started Foxglove bridge pid={proc.process.pid}: {proc.ready_detail}")
+    return proc
+
+
+def _wait_for_foxglove_client(proc, wait_s: float, say) -> None:
+    """--foxglove-wait-s: the first tick waits for a client's subscription, so it sees the session from its start."""
+    say(f"waiting up to {wait_s:g} s for a Foxglove client to subscribe ({proc.ready_detail})")
+    if proc.subscribed.wait(wait_s):
+        say("a Foxglove client subscribed")
+    else:
+        say(f"no Foxglove client subscribed within {wait_s:g} s: running without one")
 
 
 def _arm(node: Node, arm: bool, say) -> None:
