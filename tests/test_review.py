@@ -274,17 +274,62 @@ def test_html_page_has_metrics_figures_and_metadata(html_review):
     assert "http://" not in page.replace("http://www.w3.org", "") and "<script" not in page  # self-contained
 
 
+# What the browser test adds to a copy of the page (the page itself has no script): every error event
+# (a script's, or a resource that failed) and console.error call, then on load the figures' state, the
+# metrics table's cells and every resource the page fetched, written into the DOM that --dump-dom prints.
+_PROBE_HEAD = """<script>window.__errors = [];
+addEventListener("error", e => __errors.push(String(e.message || (e.target && (e.target.src || e.target.href)) || "error")), true);
+const __consoleError = console.error; console.error = (...a) => { __errors.push(a.join(" ")); __consoleError(...a); };
+</script>"""
+_PROBE_BODY = """<script>addEventListener("load", () => {
+  const figures = [...document.images].map(i => ({alt: i.alt, loaded: i.complete && i.naturalWidth > 0}));
+  const table = [...document.getElementById("metrics").rows].map(r => [...r.cells].map(c => c.textContent));
+  const fetched = performance.getEntriesByType("resource").map(e => e.name);
+  const out = document.createElement("pre"); out.id = "__probe";
+  out.textContent = JSON.stringify({figures, table, fetched, errors: __errors});
+  document.body.appendChild(out);
+});</script>"""
+BROWSER_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync")
+
+
+def _cell(value) -> str:
+    """A metrics.json value as the page's table writes it (hil.review.html._fmt; NaN is null in the JSON)."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return "-" if value is None else str(value)
+
+
 def test_html_page_renders_in_a_real_browser(html_review, tmp_path):
+    import html as html_mod
+
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
-        pytest.skip("chromium is not installed (apt-get install -y chromium)")
+        pytest.skip("chromium is not installed (apt-get install -y chromium; .ci/run installs it)")
+    page = html_review.html.read_text()
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.replace("<head>", "<head>" + _PROBE_HEAD, 1).replace("</body>", _PROBE_BODY + "</body>", 1))
     shot = tmp_path / "page.png"
     with tempfile.TemporaryDirectory() as profile:
-        subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                        "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-                        "--window-size=1200,1800", f"--screenshot={shot}", html_review.html.as_uri()],
-                       capture_output=True, timeout=60, check=False)
-    assert shot.exists(), "chromium wrote no screenshot"
+        dom = subprocess.run([browser, *BROWSER_FLAGS, f"--user-data-dir={profile}", "--virtual-time-budget=10000",
+                              "--dump-dom", probed.as_uri()], capture_output=True, text=True, timeout=90, check=False)
+    with tempfile.TemporaryDirectory() as profile:
+        subprocess.run([browser, *BROWSER_FLAGS, f"--user-data-dir={profile}", "--window-size=1200,1800",
+                        f"--screenshot={shot}", html_review.html.as_uri()], capture_output=True, timeout=90, check=False)
+    start = dom.stdout.find('<pre id="__probe">')
+    assert start >= 0, f"chromium ran no probe (exit {dom.returncode}): {dom.stderr[-500:]}"
+    probe = json.loads(html_mod.unescape(dom.stdout[start + len('<pre id="__probe">'):dom.stdout.index("</pre>", start)]))
+    assert probe["errors"] == []
+    assert len(probe["figures"]) == len(html_review.figures) == 2 and all(f["loaded"] for f in probe["figures"]), probe
+    assert all(url.startswith("data:") for url in probe["fetched"]), probe["fetched"]  # nothing from any network
+    # the metrics table holds metrics.json's values: one column per file, one row per metric
+    document = json.loads(html_review.metrics_json.read_text())["files"]
+    header, *rows = probe["table"]
+    assert header[1:] == [Path(f["path"]).name for f in document]
+    table = {row[0]: row[1:] for row in rows}
+    for i, f in enumerate(document):
+        for name, value in {**f["metrics"], **f["session"]}.items():
+            assert table[name][i] in ({_cell(value)} | ({"nan"} if value is None else set())), (name, f["path"])
     data = shot.read_bytes()
     assert data.startswith(PNG_MAGIC) and len(data) > 50_000  # a blank page is a few kB
 

@@ -1,0 +1,125 @@
+"""`hil run --foxglove-port`: a lockstep session served over the Foxglove WebSocket protocol, read by an
+independent client (tests/foxglove_client: @foxglove/ws-protocol and protobufjs, pinned by its
+package-lock.json, installed by `npm ci` from .ci/run and ./dev test), checked against the session's recording.
+
+Lockstep and `--foxglove-wait-s`: the first tick waits for the client's subscriptions, so the client sees
+the session from its start and every value it decodes is the recorded one of the same seq.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import threading
+from pathlib import Path
+
+import pytest
+from google.protobuf.json_format import MessageToDict
+
+from hil.messages import message_class_by_name
+from hil.playback.foxglove_bridge import bridged_channels
+from hil.session.run import FoxgloveServe, run_session
+from tests.conftest import _free_loopback_port  # module-scoped: the fixture is per test
+
+CLIENT_DIR = Path(__file__).resolve().parent / "foxglove_client"
+SESSION = "local"
+TOPICS = [f"hil/{SESSION}/{name}" for name in ("controller/command", "controller/status", "plant/state",
+                                               "plant/measurement", "viz/crane", "viz/log")]
+DURATION_S = 2.0
+TAP_SAMPLES = int(DURATION_S * 200) // 10  # 200 Hz streams, every 10th sample on their tap
+
+pytestmark = pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed (apt-get install nodejs npm)")
+
+
+def _recorded(path: Path) -> tuple[dict[str, bytes], dict[str, list[bytes]]]:
+    """Schema data and message payloads per topic, read with the independent mcap reader."""
+    from mcap.reader import make_reader
+
+    schemas: dict[str, bytes] = {}
+    payloads: dict[str, list[bytes]] = {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            schemas[channel.topic] = schema.data
+            payloads.setdefault(channel.topic, []).append(message.data)
+    return schemas, payloads
+
+
+def _as_dict(cls, payload: bytes) -> dict:
+    # the shape protobufjs' toObject gives (longs and enums as strings, every field present)
+    return MessageToDict(cls.FromString(payload), preserving_proto_field_name=True,
+                         always_print_fields_with_no_presence=True)
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    if not (CLIENT_DIR / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
+        pytest.fail(f"{CLIENT_DIR}/node_modules is missing: run `npm ci` there (./dev test and .ci/run do)")
+    port = _free_loopback_port()
+    out = tmp_path_factory.mktemp("foxglove") / "live.mcap"
+    client = subprocess.Popen(["node", str(CLIENT_DIR / "client.js"), f"ws://127.0.0.1:{port}", ",".join(TOPICS), "120"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    result: dict = {}
+    runner = threading.Thread(target=lambda: result.update(outcome=run_session(
+        "paper-c", [f"duration_s={DURATION_S}"], out=out, verbose=False,
+        foxglove=FoxgloveServe(port=port, wait_s=60.0))))
+    runner.start()
+    try:
+        stdout, stderr = client.communicate(timeout=150)  # it ends when the bridge closes at the session's end
+    finally:
+        if client.poll() is None:
+            client.kill()
+        runner.join(150)
+    outcome = result["outcome"]
+    assert outcome.ticks_done == outcome.ticks_total == int(DURATION_S * 200), outcome.failures
+    assert client.returncode == 0, stderr
+    return json.loads(stdout), out
+
+
+def test_the_client_decodes_what_was_recorded_at_the_same_seq(served):
+    received, mcap_path = served
+    schemas, payloads = _recorded(mcap_path)
+    for name in ("controller/command", "controller/status", "plant/state", "plant/measurement"):
+        topic = f"hil/{SESSION}/{name}"
+        got = received[topic]
+        cls = message_class_by_name(got["schemaName"])
+        recorded = {d["header"]["seq"]: d for d in (_as_dict(cls, p) for p in payloads[topic])}
+        # the tap: every 10th sample from seq 0 (the first tick waited for the client), nothing lost on loopback
+        seqs = [m["message"]["header"]["seq"] for m in got["messages"]]
+        assert seqs == [str(10 * k) for k in range(TAP_SAMPLES)], (topic, seqs)
+        for m in got["messages"]:
+            assert m["message"] == recorded[m["message"]["header"]["seq"]], topic
+
+
+def test_the_advertised_schemas_are_the_recordings(served):
+    import base64
+
+    received, mcap_path = served
+    schemas, _ = _recorded(mcap_path)
+    table = {c.topic: c for c in bridged_channels(SESSION)}
+    for topic, got in received.items():
+        assert got["encoding"] == "protobuf" and got["schemaEncoding"] == "protobuf"
+        data = base64.b64decode(got["schema"])
+        assert data == table[topic].schema_data
+        if topic in schemas:  # viz/log is the bridge's own (events as foxglove.Log)
+            assert data == schemas[topic], topic
+
+
+def test_the_scene_and_the_events_arrive(served):
+    received, mcap_path = served
+    _, payloads = _recorded(mcap_path)
+    crane = received[f"hil/{SESSION}/viz/crane"]["messages"]
+    cls = message_class_by_name("foxglove.SceneUpdate")
+    # the crane's polyline (base, elbow, tool, payload) of every scene the client got is one the recorder got
+    # (timestamps compared apart: protobufjs gives {seconds, nanos} where the JSON mapping gives a string)
+    def polyline(entity: dict) -> tuple:
+        return tuple((p["x"], p["y"], p["z"]) for p in entity["lines"][0]["points"])
+
+    recorded = {polyline(_as_dict(cls, p)["entities"][0]) for p in payloads[f"hil/{SESSION}/viz/crane"]}
+    assert len(crane) >= TAP_SAMPLES // 2
+    assert all(polyline(m["message"]["entities"][0]) in recorded for m in crane)
+    logs = [m["message"] for m in received[f"hil/{SESSION}/viz/log"]["messages"]]
+    event_cls = message_class_by_name("heave_hil.Event")
+    events = [event_cls.FromString(p) for p in payloads[f"hil/{SESSION}/events"]]
+    armed = [e for e in events if e.kind == "armed"]
+    assert armed, [e.kind for e in events]
+    assert any(log["name"] == armed[0].source and log["message"].startswith("armed") for log in logs), logs
