@@ -1,0 +1,118 @@
+"""The crane as a URDF, generated from the rig file: one geometry for Foxglove's URDF layer and rerun's loader.
+
+    python -m hil.review.urdf [--rig hil/params/reference_rig.toml] --out crane.urdf
+
+Frames (docs/conventions.md, "Frames"): the root link ``platform`` is the frame of ``viz/platform``'s
+FrameTransform (world -> platform). The crane works in the platform's x-z plane (x1 -> x, x2 -> z), so
+an angle measured from x toward z turns about -y. Links and joints:
+
+* ``platform`` -(fixed, at ``geometry.base_offset_m``)-> ``crane_base`` (joint 1's axis);
+* ``q1`` revolute about -y -> ``link1`` (inner boom, along its x, length L1);
+* ``q2`` revolute about +y at x = L1 -> ``link2`` (outer boom: link 2 points at q1 - q2);
+* ``q3`` prismatic along x -> ``telescope`` (its frame slides with the extension; the tool point P is
+  at x = L2 in it);
+* ``payload_swing`` revolute about -y at P -> ``pendulum`` (x along the rope, toward the payload),
+  ``payload_fixed`` at x = Lc -> ``payload`` (the payload's centre of mass C).
+
+q4 is the payload's absolute angle from the gravity vertical (not from the boom), so the URDF's
+``payload_swing`` is `swing_joint_rad`: q4 - pi/2 - phi - (q1 - q2), with phi = -pitch the deck's turn.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+JOINTS = ("q1", "q2", "q3", "payload_swing")  # the moving joints, in the order `joint_positions` gives them
+_MINUS_Y, _PLUS_Y, _X = "0 -1 0", "0 1 0", "1 0 0"
+_ORANGE, _GREY, _BLUE = "0.95 0.6 0.1 1", "0.47 0.51 0.55 1", "0.2 0.5 0.9 1"
+SWING_LIMIT_RAD = math.pi  # the pendulum may turn all the way round in the URDF (a revolute with limits)
+
+
+def swing_joint_rad(q: tuple[float, float, float, float], deck_angle_rad: float = 0.0) -> float:
+    """The URDF's payload_swing angle: q4 (absolute, from the gravity vertical in W) as the rope's
+    angle from the telescope's x axis, wrapped to [-pi, pi)."""
+    q1, q2, _q3, q4 = q
+    angle = q4 - math.pi / 2 - deck_angle_rad - (q1 - q2)
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def joint_positions(q: tuple[float, float, float, float], deck_angle_rad: float = 0.0) -> tuple[float, ...]:
+    """q1, q2, q3 and payload_swing, the URDF's joint values of a plant state (rad, rad, m, rad)."""
+    return (q[0], q[1], q[2], swing_joint_rad(q, deck_angle_rad))
+
+
+def _num(value: float) -> str:
+    return repr(float(value))  # the shortest text that reads back as the same double: the kinematics stay exact
+
+
+def _link(robot: ET.Element, name: str, box: tuple[float, float, float] | None = None, *, at_x_m: float = 0.0,
+          color: str = _ORANGE, sphere_m: float | None = None) -> None:
+    link = ET.SubElement(robot, "link", name=name)
+    if box is None and sphere_m is None:
+        return
+    visual = ET.SubElement(link, "visual")
+    ET.SubElement(visual, "origin", xyz=f"{at_x_m:.6g} 0 0", rpy="0 0 0")
+    geometry = ET.SubElement(visual, "geometry")
+    if sphere_m is not None:
+        ET.SubElement(geometry, "sphere", radius=f"{sphere_m:.6g}")
+    else:
+        ET.SubElement(geometry, "box", size=" ".join(f"{v:.6g}" for v in box))
+    material = ET.SubElement(visual, "material", name=f"{name}_color")
+    ET.SubElement(material, "color", rgba=color)
+
+
+def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str, xyz: tuple[float, float, float],
+           axis: str | None = None, limits: tuple[float, float] | None = None) -> None:
+    joint = ET.SubElement(robot, "joint", name=name, type=kind)
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    ET.SubElement(joint, "origin", xyz=" ".join(_num(v) for v in xyz), rpy="0 0 0")
+    if axis is not None:
+        ET.SubElement(joint, "axis", xyz=axis)
+    if limits is not None:
+        ET.SubElement(joint, "limit", lower=_num(limits[0]), upper=_num(limits[1]), effort="1e6", velocity="10")
+
+
+def crane_urdf(rig) -> str:
+    """The URDF (XML text) of a `hil.plant.params.Rig`."""
+    g, payload = rig.geometry, rig.payload
+    l1, l2, lc = g.link1_length_m, g.link2_length_m, payload.com_distance_m
+    r0x, r0z = g.base_offset_m
+    robot = ET.Element("robot", name="heave_hil_crane")
+    _link(robot, "platform", (1.8, 1.2, 0.06), at_x_m=0.5, color=_GREY)
+    _link(robot, "crane_base")
+    _link(robot, "link1", (l1, 0.08, 0.08), at_x_m=l1 / 2)
+    _link(robot, "link2", (l2, 0.07, 0.07), at_x_m=l2 / 2)
+    _link(robot, "telescope", (max(g.q_max[2], 0.05), 0.05, 0.05), at_x_m=l2 - max(g.q_max[2], 0.05) / 2)
+    _link(robot, "pendulum", (lc, 0.01, 0.01), at_x_m=lc / 2, color=_GREY)
+    _link(robot, "payload", sphere_m=0.06, color=_BLUE)
+    _joint(robot, "base", "fixed", "platform", "crane_base", (r0x, 0.0, r0z))
+    _joint(robot, "q1", "revolute", "crane_base", "link1", (0.0, 0.0, 0.0), _MINUS_Y, (g.q_min[0], g.q_max[0]))
+    _joint(robot, "q2", "revolute", "link1", "link2", (l1, 0.0, 0.0), _PLUS_Y, (g.q_min[1], g.q_max[1]))
+    _joint(robot, "q3", "prismatic", "link2", "telescope", (0.0, 0.0, 0.0), _X, (g.q_min[2], g.q_max[2]))
+    _joint(robot, "payload_swing", "revolute", "telescope", "pendulum", (l2, 0.0, 0.0), _MINUS_Y,
+           (-SWING_LIMIT_RAD, SWING_LIMIT_RAD))
+    _joint(robot, "payload_fixed", "fixed", "pendulum", "payload", (lc, 0.0, 0.0))
+    ET.indent(robot)
+    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from hil.plant.params import REFERENCE_RIG_FILE, load_rig
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rig", default=str(REFERENCE_RIG_FILE), help="rig file (default: the reference rig)")
+    p.add_argument("--out", default=None, help="file to write (default: stdout)")
+    args = p.parse_args(argv)
+    text = crane_urdf(load_rig(args.rig))
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+    else:
+        print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""The crane's URDF (hil.review.urdf): its forward kinematics, composed here from the XML alone, put the tool
+point and the payload where the plant's ground truth and the controller's kinematics put them."""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from crane_controller.kinematics import tool_point
+from crane_controller.model import CraneGeometry, RevoluteCylinderMount
+from hil.plant import dynamics as dyn
+from hil.plant.model import PlantParams, PlantState, truth
+from hil.plant.params import REFERENCE_RIG_FILE, load_rig
+from hil.review.urdf import JOINTS, crane_urdf, joint_positions
+
+RIG = load_rig(REFERENCE_RIG_FILE)
+PARAMS = PlantParams(RIG).packed()
+_G = RIG.geometry
+GEOMETRY = CraneGeometry(_G.link1_length_m, _G.link2_length_m, tuple(_G.q_min), tuple(_G.q_max),
+                         *(RevoluteCylinderMount(m.a_m, m.b_m, m.phi_rad) for m in (_G.cylinder1, _G.cylinder2)))
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    x, y, z = axis / np.linalg.norm(axis)
+    c, s, C = math.cos(angle), math.sin(angle), 1 - math.cos(angle)
+    return np.array([[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+                     [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+                     [z * x * C - y * s, z * y * C + x * s, c + z * z * C]])
+
+
+def _rpy(r: float, p: float, y: float) -> np.ndarray:
+    return _rotation(np.array([0, 0, 1.0]), y) @ _rotation(np.array([0, 1.0, 0]), p) @ _rotation(np.array([1.0, 0, 0]), r)
+
+
+def link_poses(urdf: str, values: dict[str, float]) -> dict[str, np.ndarray]:
+    """Every link's 4x4 pose in the root link's frame, by URDF's rules (origin, then the joint's motion)."""
+    robot = ET.fromstring(urdf)
+    joints = {j.find("child").get("link"): j for j in robot.iter("joint")}
+    root = ({link.get("name") for link in robot.iter("link")} - set(joints)).pop()
+    poses = {root: np.eye(4)}
+
+    def pose(link: str) -> np.ndarray:
+        if link not in poses:
+            j = joints[link]
+            origin = j.find("origin")
+            local = np.eye(4)
+            local[:3, :3] = _rpy(*map(float, origin.get("rpy", "0 0 0").split()))
+            local[:3, 3] = list(map(float, origin.get("xyz", "0 0 0").split()))
+            motion = np.eye(4)
+            if j.get("type") != "fixed":
+                axis = np.array(list(map(float, j.find("axis").get("xyz").split())))
+                value = values[j.get("name")]
+                if j.get("type") == "prismatic":
+                    motion[:3, 3] = axis / np.linalg.norm(axis) * value
+                else:
+                    motion[:3, :3] = _rotation(axis, value)
+            poses[link] = pose(j.find("parent").get("link")) @ local @ motion
+        return poses[link]
+
+    for link in joints:
+        pose(link)
+    return poses
+
+
+URDF = crane_urdf(RIG)
+r0 = np.array(_G.base_offset_m)
+
+
+@settings(max_examples=60, deadline=None)
+@given(q1=st.floats(_G.q_min[0], _G.q_max[0]), q2=st.floats(_G.q_min[1], _G.q_max[1]),
+       q3=st.floats(_G.q_min[2], _G.q_max[2]), q4=st.floats(-1.2, 1.2), phi=st.floats(-0.1, 0.1),
+       heave=st.floats(-0.3, 0.3))
+def test_urdf_forward_kinematics_is_the_plants(q1, q2, q3, q4, phi, heave):
+    q = (q1, q2, q3, q4)
+    poses = link_poses(URDF, dict(zip(JOINTS, joint_positions(q, phi))))
+    tool_xz = (poses["pendulum"][:3, 3])[[0, 2]]  # the swing joint sits at the tool point P
+    payload_xz = (poses["payload"][:3, 3])[[0, 2]]
+    assert np.allclose(tool_xz - r0, tool_point(GEOMETRY, q1, q2, q3), atol=1e-12)  # the controller's eqs. (2)-(3)
+    x = np.zeros(dyn.N_STATE)
+    x[dyn.Q:dyn.Q + 4] = q
+    t = truth(PARAMS, PlantState(0.0, x), heave, phi)
+    assert np.allclose(tool_xz - r0, t.tool_local, atol=1e-12)
+    c, s = math.cos(phi), math.sin(phi)
+    turn = np.array([[c, -s], [s, c]])  # the deck's turn, W <- platform (docs/conventions.md)
+    to_world = lambda p: turn @ p - r0 + np.array([0.0, heave])  # noqa: E731 (W: joint 1 at the neutral pose)
+    assert np.allclose(to_world(tool_xz), t.tool_global, atol=1e-12)
+    assert np.allclose(to_world(payload_xz), t.payload_global, atol=1e-12)
+    assert all(abs(p[1, 3]) < 1e-12 for p in poses.values())  # the crane stays in the platform's x-z plane
+
+
+def test_urdf_names_every_joint_with_its_limits_from_the_rig():
+    robot = ET.fromstring(URDF)
+    joints = {j.get("name"): j for j in robot.iter("joint")}
+    assert {"q1", "q2", "q3", "payload_swing"} <= set(joints)
+    assert joints["q3"].get("type") == "prismatic"
+    for i, name in enumerate(("q1", "q2", "q3")):
+        limit = joints[name].find("limit")
+        assert float(limit.get("lower")) == _G.q_min[i] and float(limit.get("upper")) == _G.q_max[i]
+    lengths = load_rig(REFERENCE_RIG_FILE, {"geometry": {"link2_length_m": 0.63}})
+    assert 'xyz="0.63 0.0 0.0"' in crane_urdf(lengths)  # the file follows the rig
