@@ -46,6 +46,7 @@ from hil.recording.clock_table import ClockTable, RoundResult
 from hil.recording.seq_ledger import Arrival, Gap, SeqLedger
 from hil.recording.session_file import METADATA_NAME, session_metadata
 from hil.recording.writer import McapRecorder
+from hil.review.urdf import URDF_ATTACHMENT, crane_urdf
 from hil.sim.session import resolved_config
 from hil.transport import keys
 from services._shell import Service, main_of
@@ -109,6 +110,8 @@ class Recorder:
         self.meta["time_mode"] = svc.time_mode
         self.meta["recorder"] = "services.recorder"
         self.mcap.add_metadata(METADATA_NAME, self.meta)
+        # the crane's geometry for viewers that load a URDF (the true rig's: what the recording shows moving)
+        self.mcap.add_attachment(URDF_ATTACHMENT, crane_urdf(svc.setup.plant.rig).encode(), media_type="application/xml")
         self.headerless = {keys.topic(s, name) for name in NO_HEADER}
         self.stream_of = {}  # key -> the stream its header must name ("<service>/<stream>"), filled as keys come
         self.prefix_len = len(keys.session_prefix(s)) + 1

@@ -123,3 +123,18 @@ def test_the_scene_and_the_events_arrive(served):
     armed = [e for e in events if e.kind == "armed"]
     assert armed, [e.kind for e in events]
     assert any(log["name"] == armed[0].source and log["message"].startswith("armed") for log in logs), logs
+
+
+def test_the_recording_carries_the_crane_urdf(served):
+    from mcap.reader import make_reader
+
+    from hil.plant.params import REFERENCE_RIG_FILE, load_rig
+    from hil.review.urdf import URDF_ATTACHMENT, crane_urdf
+
+    _, mcap_path = served
+    with open(mcap_path, "rb") as f:
+        attachments = {a.name: a for a in make_reader(f).iter_attachments()}
+    urdf = attachments[URDF_ATTACHMENT]
+    assert urdf.media_type == "application/xml"
+    # paper-c's plant rig differs from the reference only in valve flow and payload mass: the same geometry
+    assert urdf.data.decode() == crane_urdf(load_rig(REFERENCE_RIG_FILE))

@@ -101,3 +101,9 @@ def test_urdf_names_every_joint_with_its_limits_from_the_rig():
         assert float(limit.get("lower")) == _G.q_min[i] and float(limit.get("upper")) == _G.q_max[i]
     lengths = load_rig(REFERENCE_RIG_FILE, {"geometry": {"link2_length_m": 0.63}})
     assert 'xyz="0.63 0.0 0.0"' in crane_urdf(lengths)  # the file follows the rig
+
+
+def test_the_shipped_urdf_is_the_reference_rigs():
+    from hil.review.urdf import SHIPPED
+
+    assert SHIPPED.read_text() == URDF, "regenerate: python -m hil.review.urdf --out deploy/foxglove/heave-hil-crane.urdf"

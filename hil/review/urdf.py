@@ -24,6 +24,8 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+URDF_ATTACHMENT = "crane.urdf"  # the MCAP attachment `hil run`'s recorder writes (media type application/xml)
+SHIPPED = Path(__file__).resolve().parents[2] / "deploy" / "foxglove" / "heave-hil-crane.urdf"  # the reference rig's
 JOINTS = ("q1", "q2", "q3", "payload_swing")  # the moving joints, in the order `joint_positions` gives them
 _MINUS_Y, _PLUS_Y, _X = "0 -1 0", "0 1 0", "1 0 0"
 _ORANGE, _GREY, _BLUE = "0.95 0.6 0.1 1", "0.47 0.51 0.55 1", "0.2 0.5 0.9 1"
