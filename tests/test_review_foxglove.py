@@ -58,3 +58,19 @@ def test_every_plotted_path_and_3d_topic_is_in_a_recording(tmp_path):
 def test_layout_follows_the_session_name(session):
     text = json.dumps(build_layout(session))
     assert f"hil/{session}/plant/state" in text and ("hil/local/" in text) == (session == "local")
+
+
+def test_the_live_layout_is_shipped_and_reads_only_channels_the_bridge_serves():
+    import re
+
+    from hil.playback.foxglove_bridge import bridged_channels
+    from hil.review.foxglove_layout import SHIPPED_LIVE
+
+    assert SHIPPED_LIVE.read_text() == layout_json(live=True), \
+        "regenerate: python -m hil.review.foxglove_layout --live --out " + str(SHIPPED_LIVE)
+    config = json.loads(SHIPPED_LIVE.read_text())["configById"]
+    served = {c.topic for c in bridged_channels("local")}
+    used = set(config["3D!rig"]["topics"]) | {config["Table!events"]["topicPath"], config["RosOut!log"]["topicToRender"]}
+    used |= {re.match(r"(hil/[^.]+)\.", p["value"]).group(1) for panel in config.values() for p in panel.get("paths", [])}
+    assert used <= served, sorted(used - served)
+    assert all(panel["followingViewWidth"] > 0 for panel in config.values() if "paths" in panel)

@@ -19,6 +19,8 @@ from hil.transport import keys
 
 DEFAULT_SESSION = "local"
 SHIPPED = Path(__file__).resolve().parents[2] / "deploy" / "foxglove" / "heave-hil-layout.json"
+SHIPPED_LIVE = SHIPPED.with_name("heave-hil-live-layout.json")  # for `hil view --foxglove` / `hil run --foxglove-port`
+LIVE_WINDOW_S = 30.0  # what a live plot shows: the last 30 s
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd")
 
 
@@ -42,8 +44,9 @@ def _split(direction: str, first, second, percent: float) -> dict:
     return {"direction": direction, "first": first, "second": second, "splitPercentage": percent}
 
 
-def build_layout(session: str = DEFAULT_SESSION) -> dict:
-    """The layout as a dict (JSON-ready) for recordings of ``session``."""
+def build_layout(session: str = DEFAULT_SESSION, *, live: bool = False) -> dict:
+    """The layout as a dict (JSON-ready) for recordings of ``session``; ``live``: for a session served by
+    `hil view --foxglove` (plots follow the last 30 s, the Log panel shows the bridge's viz/log)."""
     crane, platform = keys.topic(session, "viz/crane"), keys.topic(session, "viz/platform")
     state, status = keys.topic(session, "plant/state"), keys.topic(session, "controller/status")
     command = keys.topic(session, "controller/command")
@@ -91,9 +94,14 @@ def build_layout(session: str = DEFAULT_SESSION) -> dict:
         # Foxglove's Log panel reads foxglove.Log; the events stream is heave_hil.Event, so the
         # table shows it field by field, and the Log panel shows viz/log when a recorder writes it.
         "Table!events": {"foxglovePanelTitle": "events", "topicPath": keys.topic(session, "events")},
-        "RosOut!log": {"foxglovePanelTitle": "log (foxglove.Log)", "topicToRender": f"{keys.session_prefix(session)}/viz/log",  # not in the registry: nothing writes it yet
+        "RosOut!log": {"foxglovePanelTitle": "log (foxglove.Log)", "topicToRender": f"{keys.session_prefix(session)}/viz/log",  # the live bridge's (not recorded)
                        "searchTerms": [], "minLogLevel": 1},
     }
+    if live:  # a running session: the plots scroll with it; the bridge writes the events as foxglove.Log
+        for panel in config.values():
+            if "paths" in panel:
+                panel["followingViewWidth"] = LIVE_WINDOW_S
+        config["RosOut!log"]["foxglovePanelTitle"] = "events (foxglove.Log from the bridge)"
     layout = _split(
         "row",
         _split("column", "3D!rig", _split("row", "Table!events", "RosOut!log", 60), 65),
@@ -105,16 +113,17 @@ def build_layout(session: str = DEFAULT_SESSION) -> dict:
             "playbackConfig": {"speed": 1.0}, "layout": layout}
 
 
-def layout_json(session: str = DEFAULT_SESSION) -> str:
-    return json.dumps(build_layout(session), indent=2) + "\n"
+def layout_json(session: str = DEFAULT_SESSION, *, live: bool = False) -> str:
+    return json.dumps(build_layout(session, live=live), indent=2) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--session", default=DEFAULT_SESSION, help="session name in the topics (hil/<session>/...)")
     parser.add_argument("--out", default=None, help="file to write (default: stdout)")
+    parser.add_argument("--live", action="store_true", help="the layout for a live session (hil view --foxglove)")
     args = parser.parse_args(argv)
-    text = layout_json(args.session)
+    text = layout_json(args.session, live=args.live)
     if args.out:
         Path(args.out).write_text(text, encoding="utf-8")
     else:
