@@ -13,18 +13,19 @@ import subprocess
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 from google.protobuf.json_format import MessageToDict
 
 from hil.messages import message_class_by_name
-from hil.playback.foxglove_bridge import bridged_channels
+from hil.playback.foxglove_bridge import URDF_URI, bridged_channels, scenario_urdf
 from hil.session.run import FoxgloveServe, run_session
 from tests.conftest import _free_loopback_port  # module-scoped: the fixture is per test
 
 CLIENT_DIR = Path(__file__).resolve().parent / "foxglove_client"
 SESSION = "local"
 TOPICS = [f"hil/{SESSION}/{name}" for name in ("controller/command", "controller/status", "plant/state",
-                                               "plant/measurement", "viz/crane", "viz/log")]
+                                               "plant/measurement", "viz/crane", "viz/log", "viz/crane_tf")]
 DURATION_S = 2.0
 TAP_SAMPLES = int(DURATION_S * 200) // 10  # 200 Hz streams, every 10th sample on their tap
 
@@ -56,7 +57,8 @@ def served(tmp_path_factory):
         pytest.fail(f"{CLIENT_DIR}/node_modules is missing: run `npm ci` there (./dev test and .ci/run do)")
     port = _free_loopback_port()
     out = tmp_path_factory.mktemp("foxglove") / "live.mcap"
-    client = subprocess.Popen(["node", str(CLIENT_DIR / "client.js"), f"ws://127.0.0.1:{port}", ",".join(TOPICS), "120"],
+    client = subprocess.Popen(["node", str(CLIENT_DIR / "client.js"), f"ws://127.0.0.1:{port}", ",".join(TOPICS), "120",
+                               URDF_URI, "churn"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     result: dict = {}
     runner = threading.Thread(target=lambda: result.update(outcome=run_session(
@@ -72,11 +74,14 @@ def served(tmp_path_factory):
     outcome = result["outcome"]
     assert outcome.ticks_done == outcome.ticks_total == int(DURATION_S * 200), outcome.failures
     assert client.returncode == 0, stderr
-    return json.loads(stdout), out
+    got = json.loads(stdout)
+    assert got["churnCycles"] >= 1, stderr  # a second client came and went (every channel subscribed) all along
+    return got, out
 
 
 def test_the_client_decodes_what_was_recorded_at_the_same_seq(served):
-    received, mcap_path = served
+    got, mcap_path = served
+    received = got["topics"]
     schemas, payloads = _recorded(mcap_path)
     for name in ("controller/command", "controller/status", "plant/state", "plant/measurement"):
         topic = f"hil/{SESSION}/{name}"
@@ -93,7 +98,7 @@ def test_the_client_decodes_what_was_recorded_at_the_same_seq(served):
 def test_the_advertised_schemas_are_the_recordings(served):
     import base64
 
-    received, mcap_path = served
+    received, mcap_path = served[0]["topics"], served[1]
     schemas, _ = _recorded(mcap_path)
     table = {c.topic: c for c in bridged_channels(SESSION)}
     for topic, got in received.items():
@@ -105,7 +110,7 @@ def test_the_advertised_schemas_are_the_recordings(served):
 
 
 def test_the_scene_and_the_events_arrive(served):
-    received, mcap_path = served
+    received, mcap_path = served[0]["topics"], served[1]
     _, payloads = _recorded(mcap_path)
     crane = received[f"hil/{SESSION}/viz/crane"]["messages"]
     cls = message_class_by_name("foxglove.SceneUpdate")
@@ -138,3 +143,39 @@ def test_the_recording_carries_the_crane_urdf(served):
     assert urdf.media_type == "application/xml"
     # paper-c's plant rig differs from the reference only in valve flow and payload mass: the same geometry
     assert urdf.data.decode() == crane_urdf(load_rig(REFERENCE_RIG_FILE))
+
+
+def _matrix(tf: dict) -> np.ndarray:
+    x, y, z, w = (tf["rotation"][k] for k in "xyzw")
+    m = np.eye(4)
+    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    m[:3, 3] = [tf["translation"][k] for k in "xyz"]
+    return m
+
+
+def test_the_crane_urdf_and_its_link_frames_put_the_payload_where_the_plant_had_it(served):
+    import base64
+
+    from hil.plant.params import REFERENCE_RIG_FILE, load_rig
+
+    got, mcap_path = served
+    assert base64.b64decode(got["asset"]["data"]).decode() == scenario_urdf("paper-c", [])
+    _, payloads = _recorded(mcap_path)
+    cls = message_class_by_name("heave_hil.PlantState")
+    states = {m.header.publish_time_ns: m for m in map(cls.FromString, payloads[f"hil/{SESSION}/plant/state"])}
+    r0 = np.array(load_rig(REFERENCE_RIG_FILE).geometry.base_offset_m)
+    frames = got["topics"][f"hil/{SESSION}/viz/crane_tf"]["messages"]
+    assert len(frames) == TAP_SAMPLES
+    for m in frames:
+        transforms = m["message"]["transforms"]
+        stamp = int(transforms[0]["timestamp"]["seconds"]) * 10**9 + transforms[0]["timestamp"]["nanos"]
+        state = states[stamp]  # the plant/state these frames were made of
+        poses = {"platform": np.eye(4)}
+        for tf in transforms:
+            poses[tf["child_frame_id"]] = poses[tf["parent_frame_id"]] @ _matrix(tf)
+        tool, payload = poses["pendulum"][[0, 2], 3], poses["payload"][[0, 2], 3]
+        assert np.allclose(tool - r0, state.tool_local, atol=1e-9)
+        # paper-c's deck does not turn: W is the platform frame shifted by the heave
+        assert np.allclose(payload - r0 + [0.0, state.heave], state.payload_global, atol=1e-9)

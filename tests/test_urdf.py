@@ -107,3 +107,29 @@ def test_the_shipped_urdf_is_the_reference_rigs():
     from hil.review.urdf import SHIPPED
 
     assert SHIPPED.read_text() == URDF, "regenerate: python -m hil.review.urdf --out deploy/foxglove/heave-hil-crane.urdf"
+
+
+def _pose(frame) -> np.ndarray:
+    x, y, z, w = frame.rotation_xyzw
+    m = np.eye(4)
+    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    m[:3, 3] = frame.translation_m
+    return m
+
+
+@settings(max_examples=30, deadline=None)
+@given(q=st.tuples(st.floats(0.35, 1.9), st.floats(0.0, 2.0), st.floats(0.0, 0.5), st.floats(-1.2, 1.2)),
+       phi=st.floats(-0.1, 0.1))
+def test_the_viewers_frame_transforms_put_every_link_where_the_urdf_does(q, phi):
+    from hil.review.urdf import UrdfFrames
+
+    values = dict(zip(JOINTS, joint_positions(q, phi)))
+    expected = link_poses(URDF, values)
+    poses = {"platform": np.eye(4)}
+    for frame in UrdfFrames(URDF).frames(values):  # parents come first in the file
+        poses[frame.child] = poses[frame.parent] @ _pose(frame)
+    assert poses.keys() == expected.keys()
+    for link, pose in expected.items():
+        assert np.allclose(poses[link], pose, atol=1e-12), link

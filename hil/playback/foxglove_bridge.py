@@ -46,23 +46,25 @@ DEFAULT_QUEUE = 8192  # samples per ring channel (as the rerun viewer)
 IDLE_POLL_S = 0.02
 BACKLOG = 1024  # messages per client before the SDK drops that client's oldest
 LOG_TOPIC = "viz/log"
-ROBOT_DESCRIPTION_TOPIC = "viz/robot_description"
-JOINTS_TOPIC = "viz/joints"
+CRANE_TF_TOPIC = "viz/crane_tf"  # foxglove.FrameTransforms: the URDF's link frames, from the plant/state tap
+URDF_URI = "package://heave_hil/crane.urdf"  # served as an asset (the protocol's fetchAsset): the live layout's URDF
 
 
 @dataclass(frozen=True)
 class BridgedChannel:
-    """One Foxglove channel: its topic, its protobuf schema and the Zenoh key that feeds it."""
+    """One Foxglove channel: its topic, its protobuf schema and the Zenoh keys that feed it."""
 
     topic: str  # the Zenoh key expression of the stream (hil/<session>/...), as in the recording
     schema_name: str
     schema_data: bytes  # FileDescriptorSet, the bytes of the MCAP's schema record
-    zenoh_key: str  # subscribed while a client subscribes to this channel
-    derive: str = ""  # "": the payload verbatim; "log": an Event as foxglove.Log
+    zenoh_keys: tuple[str, ...]  # subscribed while a client subscribes to this channel
+    derive: str = ""  # "": the payload verbatim; "log": an Event as foxglove.Log; "crane_tf": the URDF's link frames
 
 
 def bridged_channels(session: str) -> list[BridgedChannel]:
     """Every channel the bridge advertises for ``session`` (pure: from the stream table)."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
     from hil.messages import Log, file_descriptor_set, schema_name
 
     out: list[BridgedChannel] = []
@@ -74,21 +76,57 @@ def bridged_channels(session: str) -> list[BridgedChannel]:
         for owner in keys.SERVICES if spec.service == keys.EACH_SERVICE else (None,):
             topic = spec.key(session, owner)
             zenoh_key = keys.viz_tap_key(topic) if spec.name in tapped else topic  # taps: decimated at the source
-            out.append(BridgedChannel(topic, schema_name(cls), file_descriptor_set(cls), zenoh_key))
-    out.append(BridgedChannel(f"{keys.session_prefix(session)}/{LOG_TOPIC}", schema_name(Log), file_descriptor_set(Log),
-                              keys.events_key(session), derive="log"))
+            out.append(BridgedChannel(topic, schema_name(cls), file_descriptor_set(cls), (zenoh_key,)))
+    prefix = keys.session_prefix(session)
+    out.append(BridgedChannel(f"{prefix}/{LOG_TOPIC}", schema_name(Log), file_descriptor_set(Log),
+                              (keys.events_key(session),), derive="log"))
+    out.append(BridgedChannel(f"{prefix}/{CRANE_TF_TOPIC}", schema_name(FrameTransforms), file_descriptor_set(FrameTransforms),
+                              (keys.viz_tap_key(keys.topic(session, "plant/state")),
+                               keys.viz_tap_key(keys.topic(session, "platform/state"))), derive="crane_tf"))
     return out
 
 
-def derive_payload(derive: str, payload: bytes) -> bytes:
-    """What a derived channel sends for one Zenoh sample (ValueError-free: a torn sample raises DecodeError)."""
-    if not derive:
-        return payload
-    from hil.messages import Event, event_to_log
+class Derivations:
+    """What the derived channels send for a Zenoh sample (None: nothing for this one). Holds the deck's
+    last pitch, which the crane's frames need (q4 is absolute, the URDF's swing joint is not)."""
 
-    if derive == "log":
-        return event_to_log(Event.FromString(payload)).SerializeToString()
-    raise ValueError(f"unknown derived channel kind {derive!r}")
+    def __init__(self, urdf: str) -> None:
+        from hil.review.urdf import UrdfFrames
+
+        self.frames = UrdfFrames(urdf)
+        self.deck_angle_rad = 0.0  # phi = -pitch (docs/conventions.md), from the last platform/state
+        self._platform_suffix = "/platform/state"
+
+    def payload(self, derive: str, zenoh_key: str, payload: bytes) -> bytes | None:
+        if not derive:
+            return payload
+        from hil.messages import Event, event_to_log
+
+        if derive == "log":
+            return event_to_log(Event.FromString(payload)).SerializeToString()
+        if derive == "crane_tf":
+            return self._crane_frames(zenoh_key, payload)
+        raise ValueError(f"unknown derived channel kind {derive!r}")
+
+    def _crane_frames(self, zenoh_key: str, payload: bytes) -> bytes | None:
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+        from hil.messages import PlantState, PlatformState
+        from hil.review.urdf import JOINTS, joint_positions
+
+        if zenoh_key.endswith(self._platform_suffix):
+            rpy = PlatformState.FromString(payload).orientation_rpy
+            self.deck_angle_rad = -rpy[1] if len(rpy) == 3 else 0.0
+            return None
+        state = PlantState.FromString(payload)
+        values = dict(zip(JOINTS, joint_positions(tuple(state.q), self.deck_angle_rad)))
+        out = FrameTransforms()
+        for frame in self.frames.frames(values):
+            tf = out.transforms.add(parent_frame_id=frame.parent, child_frame_id=frame.child)
+            tf.timestamp.FromNanoseconds(state.header.publish_time_ns)
+            tf.translation.x, tf.translation.y, tf.translation.z = frame.translation_m
+            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = frame.rotation_xyzw
+        return out.SerializeToString()
 
 
 @dataclass
@@ -127,10 +165,10 @@ class _Listener:
             return {topic for topic, n in self.wanted.items() if n > 0}
 
 
-def run_bridge(session: str, endpoints, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+def run_bridge(session: str, endpoints, urdf: str, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
                queue: int = DEFAULT_QUEUE, stop: threading.Event, on_ready=None, announce=None) -> BridgeStats:
-    """Serve ``session`` until ``stop`` is set; ``on_ready(url)`` once the server listens,
-    ``announce(topic)`` when a client first subscribes to a channel."""
+    """Serve ``session`` (and ``urdf``, the crane's, at URDF_URI) until ``stop`` is set; ``on_ready(url)``
+    once the server listens, ``announce(topic)`` when a client first subscribes to a channel."""
     import foxglove
     import zenoh
 
@@ -145,12 +183,15 @@ def run_bridge(session: str, endpoints, *, host: str = DEFAULT_HOST, port: int =
                 for c in table}
     feeds: dict[str, list[BridgedChannel]] = {}  # Zenoh key -> the channels it feeds
     for c in table:
-        feeds.setdefault(c.zenoh_key, []).append(c)
+        for zkey in c.zenoh_keys:
+            feeds.setdefault(zkey, []).append(c)
+    derived = Derivations(urdf)
+    assets = {URDF_URI: urdf.encode()}
     listener = _Listener(stats)
     announce = announce or (lambda _topic: None)
     announced: set[str] = set()  # topics said subscribed (once their Zenoh subscriber is declared)
     server = foxglove.start_server(name=f"heave-hil {session}", host=host, port=port, server_listener=listener,
-                                   context=context, message_backlog_size=BACKLOG)
+                                   context=context, message_backlog_size=BACKLOG, asset_handler=assets.get)
     subs: dict[str, zenoh.Subscriber] = {}
     try:
         with Node(session, "foxglove", endpoints, time_mode="real-time") as node:
@@ -160,7 +201,7 @@ def run_bridge(session: str, endpoints, *, host: str = DEFAULT_HOST, port: int =
 
             def reconcile() -> None:
                 wanted = listener.subscribed()
-                want_keys = {c.zenoh_key for c in table if c.topic in wanted}
+                want_keys = {zkey for c in table if c.topic in wanted for zkey in c.zenoh_keys}
                 for zkey in set(subs) - want_keys:
                     subs.pop(zkey).undeclare()
                 for zkey in want_keys - set(subs):
@@ -179,12 +220,13 @@ def run_bridge(session: str, endpoints, *, host: str = DEFAULT_HOST, port: int =
                         payload, now_ns = sample.payload.to_bytes(), time.time_ns()
                         for c in feeds[zkey]:
                             try:
-                                data = derive_payload(c.derive, payload)
+                                data = derived.payload(c.derive, zkey, payload)
                             except Exception:  # a torn or foreign sample: counted, never fatal
                                 stats.undecodable += 1
                                 continue
-                            channels[c.topic].log(data, log_time=now_ns)
-                            stats.forwarded += 1
+                            if data is not None:
+                                channels[c.topic].log(data, log_time=now_ns)
+                                stats.forwarded += 1
                         if n >= 512:  # look at the subscriptions again under a flood
                             return n
                 return n
@@ -203,13 +245,26 @@ def run_bridge(session: str, endpoints, *, host: str = DEFAULT_HOST, port: int =
     return stats
 
 
-def bridge_process(session: str, connect: str, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT):
+def scenario_urdf(scenario: str, overrides: list[str]) -> str:
+    """The URDF of a scenario's true rig (as `hil run`'s recorder attaches it)."""
+    from hil.review.urdf import crane_urdf
+    from hil.scenario.build import build
+    from hil.scenario.schema import load_scenario
+
+    return crane_urdf(build(load_scenario(scenario, overrides)).plant.rig)
+
+
+def bridge_process(session: str, connect: str, scenario: str, overrides: list[str], *, host: str = DEFAULT_HOST,
+                   port: int = DEFAULT_PORT):
     """The bridge as a child process (what `hil run --foxglove-port` starts): `.start()` waits until it
     serves, `.ready_detail` is its URL, `.subscribed` is set once a client subscribed to a channel."""
     from hil.playback.live_viewer import ViewerChild
 
-    return ViewerChild([sys.executable, "-m", "hil.playback.foxglove_bridge", "--session", session,
-                        "--connect", connect, "--host", host, "--port", str(port)], "Foxglove bridge")
+    argv = [sys.executable, "-m", "hil.playback.foxglove_bridge", "--session", session, "--connect", connect,
+            "--host", host, "--port", str(port), "--scenario", scenario]
+    for item in overrides:
+        argv += ["--set", item]
+    return ViewerChild(argv, "Foxglove bridge")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -220,6 +275,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0: any free one)")
     p.add_argument("--host", default=DEFAULT_HOST,
                    help=f"address to bind (default {DEFAULT_HOST}; the protocol has no login: reach it through ssh -L)")
+    p.add_argument("--scenario", default="paper-c", help="scenario whose (plant's) rig the crane's URDF is made of")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     p.add_argument("--queue", type=int, default=DEFAULT_QUEUE, help="ring channel capacity per stream (samples)")
     p.add_argument("--nice", type=int, default=10, help="CPU niceness added to this process (0: none)")
     add_common_flags(p)
@@ -234,12 +291,19 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.port <= 65535:
         print(f"hil view --foxglove: --port {args.port}: expected 0-65535", file=sys.stderr)
         return 2
+    from hil.config.typed import ConfigError
+
+    try:
+        urdf = scenario_urdf(args.scenario, args.set)
+    except (ConfigError, FileNotFoundError) as exc:
+        print(f"hil view --foxglove: {exc}", file=sys.stderr)
+        return 2
     lower_own_priority(args.nice)
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     try:
-        stats = run_bridge(args.session, endpoints_from_args(args), host=args.host, port=args.port, queue=args.queue,
+        stats = run_bridge(args.session, endpoints_from_args(args), urdf, host=args.host, port=args.port, queue=args.queue,
                            stop=stop, on_ready=lambda url: print(f"{READY_PREFIX}{url}", flush=True),
                            announce=lambda topic: print(f"{SUBSCRIBED_PREFIX}{topic}", flush=True))
     except RuntimeError as exc:  # the SDK's bind error: the port is taken, the address is not this host's

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
 URDF_ATTACHMENT = "crane.urdf"  # the MCAP attachment `hil run`'s recorder writes (media type application/xml)
@@ -99,6 +100,49 @@ def crane_urdf(rig) -> str:
     _joint(robot, "payload_fixed", "fixed", "pendulum", "payload", (lc, 0.0, 0.0))
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+
+
+@dataclass(frozen=True)
+class JointFrame:
+    """One URDF joint as a viewer's frame transform: the child link's pose in the parent link's frame."""
+
+    parent: str
+    child: str
+    translation_m: tuple[float, float, float]
+    rotation_xyzw: tuple[float, float, float, float]
+
+
+class UrdfFrames:
+    """A URDF's joints read back from its XML, turned into frame transforms for joint values (what
+    robot_state_publisher does): so a viewer draws the links where the file says they are."""
+
+    def __init__(self, urdf: str) -> None:
+        robot = ET.fromstring(urdf)
+        self.joints = []  # (name, type, parent, child, origin xyz, unit axis)
+        for j in robot.iter("joint"):
+            origin = j.find("origin")
+            if origin is not None and origin.get("rpy", "0 0 0").split() != ["0", "0", "0"]:
+                raise ValueError(f"joint {j.get('name')!r}: an rpy origin is not supported here")
+            xyz = tuple(float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split())
+            axis_el = j.find("axis")
+            axis = tuple(float(v) for v in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split())
+            norm = math.sqrt(sum(a * a for a in axis))
+            self.joints.append((j.get("name"), j.get("type"), j.find("parent").get("link"), j.find("child").get("link"),
+                                xyz, tuple(a / norm for a in axis)))
+
+    def frames(self, values: dict[str, float]) -> list[JointFrame]:
+        """Every joint's transform for ``values`` (joint name -> rad or m; fixed joints need none)."""
+        out = []
+        for name, kind, parent, child, xyz, axis in self.joints:
+            value = 0.0 if kind == "fixed" else values[name]
+            translation, rotation = xyz, (0.0, 0.0, 0.0, 1.0)
+            if kind == "prismatic":
+                translation = tuple(o + a * value for o, a in zip(xyz, axis))
+            elif kind in ("revolute", "continuous"):
+                s = math.sin(value / 2)
+                rotation = (axis[0] * s, axis[1] * s, axis[2] * s, math.cos(value / 2))
+            out.append(JointFrame(parent, child, translation, rotation))
+        return out
 
 
 def main(argv: list[str] | None = None) -> int:

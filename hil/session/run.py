@@ -148,7 +148,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
         if viewer is not None:
             viewer_proc = _start_viewer(session, endpoint, viewer, scenario, overrides, say)
         if foxglove is not None:
-            foxglove_proc = _start_foxglove(session, endpoint, foxglove, say)
+            foxglove_proc = _start_foxglove(session, endpoint, foxglove, scenario, overrides, say)
         node, tick_pub = open_runner_node(session, ZenohEndpoints(mode="client", connect=(endpoint,)), mode, inbox, say)
         ready: set[str] = set()
 
@@ -478,12 +478,12 @@ class FoxgloveServe:
     wait_s: float = 0.0  # > 0: before the first tick, wait up to this for a client to subscribe
 
 
-def _start_foxglove(session: str, endpoint: str, serve: FoxgloveServe, say):
+def _start_foxglove(session: str, endpoint: str, serve: FoxgloveServe, scenario: str, overrides: list[str], say):
     """The Foxglove bridge, serving before any service starts (clients may connect at any time)."""
     from hil.playback.foxglove_bridge import bridge_process
 
     try:
-        proc = bridge_process(session, endpoint, host=serve.host, port=serve.port).start()
+        proc = bridge_process(session, endpoint, scenario, overrides, host=serve.host, port=serve.port).start()
     except RuntimeError as exc:
         raise SessionFailed(str(exc)) from exc
     say(f"started Foxglove bridge pid={proc.process.pid}: {proc.ready_detail}")
