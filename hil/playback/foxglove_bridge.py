@@ -10,10 +10,11 @@ Zenoh, schemas the FileDescriptorSets the recorder writes into the MCAP):
 * the tapped streams (`keys.VIZ_TAPPED`: platform/state, plant/measurement, plant/state,
   controller/command, controller/status) under their own keys, fed by their viz taps
   ``hil/<session>/@viz/...``: every ``keys.VIZ_DECIMATION``-th sample, as for the rerun viewer;
-* the 3-D scene ``viz/platform`` (foxglove.FrameTransform) and ``viz/crane`` (foxglove.SceneUpdate),
-  the robot description ``viz/robot_description`` (the crane's URDF, hil.review.urdf; latched),
-  ``viz/joints`` (the URDF's joint values, from the plant/state tap) and the events, also as
-  foxglove.Log on ``viz/log``;
+* the 3-D scene ``viz/platform`` (foxglove.FrameTransform) and ``viz/crane`` (foxglove.SceneUpdate) as the
+  services publish them, and the crane's URDF (hil.review.urdf, of the scenario's true rig) served as the
+  asset ``package://heave_hil/crane.urdf`` with its link frames on ``viz/crane_tf`` (foxglove.FrameTransforms,
+  one per plant/state tap sample: what robot_state_publisher would send);
+* the events verbatim, and as foxglove.Log on ``viz/log`` (Foxglove's Log panel);
 * every other recorded stream (health, plant/timing, recorder/status, ...) at full rate, subscribed
   on Zenoh only while a Foxglove client subscribes to its channel.
 
@@ -36,6 +37,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+# CRANE_TF_TOPIC: foxglove.FrameTransforms, the URDF's link frames from the plant/state tap; the URDF itself is
+# served as an asset (the protocol's fetchAsset) under URDF_URI, which the live layout's URDF layer names
+from hil.review.foxglove_layout import CRANE_TF_TOPIC, URDF_URI
 from hil.transport import keys
 
 READY_PREFIX = "ready "
@@ -46,8 +50,7 @@ DEFAULT_QUEUE = 8192  # samples per ring channel (as the rerun viewer)
 IDLE_POLL_S = 0.02
 BACKLOG = 1024  # messages per client before the SDK drops that client's oldest
 LOG_TOPIC = "viz/log"
-CRANE_TF_TOPIC = "viz/crane_tf"  # foxglove.FrameTransforms: the URDF's link frames, from the plant/state tap
-URDF_URI = "package://heave_hil/crane.urdf"  # served as an asset (the protocol's fetchAsset): the live layout's URDF
+
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,9 @@ from pathlib import Path
 
 from hil.transport import keys
 
+CRANE_TF_TOPIC = "viz/crane_tf"  # hil.playback.foxglove_bridge's (the URDF's link frames)
+URDF_URI = "package://heave_hil/crane.urdf"  # the bridge serves the crane's URDF under this asset URI
+
 DEFAULT_SESSION = "local"
 SHIPPED = Path(__file__).resolve().parents[2] / "deploy" / "foxglove" / "heave-hil-layout.json"
 SHIPPED_LIVE = SHIPPED.with_name("heave-hil-live-layout.json")  # for `hil view --foxglove` / `hil run --foxglove-port`
@@ -102,6 +105,15 @@ def build_layout(session: str = DEFAULT_SESSION, *, live: bool = False) -> dict:
             if "paths" in panel:
                 panel["followingViewWidth"] = LIVE_WINDOW_S
         config["RosOut!log"]["foxglovePanelTitle"] = "events (foxglove.Log from the bridge)"
+        # the crane drawn from its URDF (the bridge serves it as an asset) at the link frames of viz/crane_tf;
+        # the SceneUpdate's line drawing stays available, hidden
+        rig = config["3D!rig"]
+        rig["foxglovePanelTitle"] = "rig (platform transform + the crane's URDF at viz/crane_tf)"
+        rig["topics"] = {crane: {"visible": False}, platform: {"visible": True},
+                         f"{keys.session_prefix(session)}/{CRANE_TF_TOPIC}": {"visible": True}}
+        rig["layers"]["crane-urdf"] = {"layerId": "foxglove.Urdf", "instanceId": "crane-urdf", "label": "crane (URDF)",
+                                       "visible": True, "sourceType": "url", "url": URDF_URI, "framePrefix": "",
+                                       "displayMode": "visual", "order": 2}
     layout = _split(
         "row",
         _split("column", "3D!rig", _split("row", "Table!events", "RosOut!log", 60), 65),
