@@ -173,6 +173,22 @@ def test_rrd_holds_time_series_and_the_moving_rig(recordings, tmp_path):
     crane = batches["/world/platform/crane"]
     strips = crane.column(crane.schema.names.index("LineStrips3D:strips"))
     assert len(strips[0]) == 1 and len(strips[0][0]) == 4  # one strip: base, joint 2, tool, payload
+    # the crane's URDF, loaded by rerun, moved per sample by its joints (q4 as the swing joint's angle from the boom)
+    from hil.review.urdf import JOINTS, swing_joint_rad
+
+    assert "/world/heave_hil_crane/visual_geometries/payload/visual_0" in columns
+    for joint in JOINTS:
+        assert rows[f"/world/crane_joints/{joint}"] == viz_rows, joint
+    swing = batches["/world/crane_joints/payload_swing"]
+    assert {"Transform3D:parent_frame", "Transform3D:child_frame"} <= set(swing.schema.names)
+    t_ns = np.asarray(swing.column(swing.schema.names.index(TIMELINE)).cast("int64"))
+    xyzw = np.asarray(swing.column(swing.schema.names.index("Transform3D:quaternion")).to_pylist())[:, 0, :]
+    angle = -2 * np.arctan2(xyzw[:, 1], xyzw[:, 3])  # about -y (hil.review.urdf)
+    state = s.streams[f"hil/{s.session_name}/plant/state"]
+    at = np.searchsorted(np.asarray(state["header.t"]), t_ns * 1e-9 - 1e-9)
+    q = np.asarray(state["q"])[at]
+    expected = swing_joint_rad((q[:, 0], q[:, 1], q[:, 2], q[:, 3]))
+    assert np.allclose(np.angle(np.exp(1j * (angle - expected))), 0.0, atol=1e-6)  # float32 quaternions
 
 
 def _rerun_cli() -> str:

@@ -2,6 +2,7 @@
 point and the payload where the plant's ground truth and the controller's kinematics put them."""
 from __future__ import annotations
 
+import json
 import math
 import xml.etree.ElementTree as ET
 
@@ -133,3 +134,15 @@ def test_the_viewers_frame_transforms_put_every_link_where_the_urdf_does(q, phi)
     assert poses.keys() == expected.keys()
     for link, pose in expected.items():
         assert np.allclose(poses[link], pose, atol=1e-12), link
+
+
+def test_a_recordings_config_gives_the_same_urdf_as_its_rig():
+    from hil.review.urdf import crane_urdf_of_config
+    from hil.scenario.build import build
+    from hil.scenario.schema import load_scenario
+    from hil.sim.session import resolved_config
+
+    setup = build(load_scenario("paper-c", ["plant.rig.geometry.link2_length_m=0.63"]))
+    config = json.loads(json.dumps(resolved_config(setup)))  # as the MCAP metadata holds it
+    assert crane_urdf_of_config(config["plant_truth"]["rig"]) == crane_urdf(setup.plant.rig)
+    assert crane_urdf_of_config(config["rig"]) == URDF

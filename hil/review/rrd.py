@@ -13,6 +13,9 @@ Entities:
     world/platform/deck                  Boxes3D (static), the platform top
     world/platform/crane                 LineStrips3D: base -> joint 2 -> tool point -> payload
     world/platform/crane/payload         Points3D: the payload centre C
+    world/heave_hil_crane/...            the crane's URDF (hil.review.urdf, the true rig's), loaded by rerun's
+                                         URDF support; its root frame "platform" is world/platform's, and
+    world/crane_joints/<joint>           its joints' Transform3D per sample (parent and child frames named)
     events                               TextLog of hil/<session>/events
 """
 from __future__ import annotations
@@ -157,6 +160,7 @@ def write_rrd(session: ReviewSession, path: Path, *, progress: bool = True) -> P
             rec.send_columns(entity, indexes=index, columns=scalars)
             bar.step(entity)
         _write_world(rr, rec, session)
+        _write_crane_urdf(rr, rec, session)
         bar.step("3-D rig")
         _write_events(rr, rec, session)
         bar.step("events")
@@ -199,6 +203,43 @@ def _write_world(rr, rec, session: ReviewSession) -> None:
                 static=True)
         rec.send_columns("world/platform/crane/payload", indexes=index,
                          columns=rr.Points3D.columns(positions=points[:, 3, :]))
+
+
+def _write_crane_urdf(rr, rec, session: ReviewSession) -> None:
+    """The crane's URDF as rerun loads it, moved per sample by its joints' transforms (decimated as the rest)."""
+    import tempfile
+
+    from rerun.urdf import UrdfTree
+
+    from hil.review.urdf import JOINTS, crane_urdf_of_config, joint_positions
+
+    series = session.series
+    if not len(series.t_s):
+        return
+    config = session.config
+    urdf = crane_urdf_of_config(config.get("plant_truth", {}).get("rig") or config["rig"])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "crane.urdf"
+        path.write_text(urdf, encoding="utf-8")
+        tree = UrdfTree.from_file_path(path, entity_path_prefix="world")
+        tree.log_urdf_to_recording(rec)
+    # the URDF's root link is the platform: its frame is world/platform's (moved by platform/state)
+    rec.log("world/crane_joints/platform", rr.Transform3D(parent_frame="tf#/world/platform", child_frame="platform"),
+            static=True)
+    step = _decimation(series.t_s)
+    t, q = series.t_s[::step], series.q[::step]
+    deck_angle = np.zeros(len(t))
+    platform_topic = f"{keys.session_prefix(session.session_name)}/platform/state"
+    if platform_topic in session.recording.topics:
+        ps = session.streams.raw(platform_topic)
+        rpy = np.asarray(ps["orientation_rpy"]) if len(ps) else np.zeros((0, 3))
+        if rpy.ndim == 2 and rpy.shape[1] == 3 and len(rpy):
+            deck_angle = -np.interp(t, np.asarray(ps["header.t"]), rpy[:, 1])  # phi = -pitch (docs/conventions.md)
+    values = dict(zip(JOINTS, joint_positions((q[:, 0], q[:, 1], q[:, 2], q[:, 3]), deck_angle)))
+    index = [rr.TimeColumn(TIMELINE, duration=t)]
+    for name in JOINTS:
+        columns = tree.get_joint_by_name(name).compute_transform_columns(np.asarray(values[name]), clamp=False)
+        rec.send_columns(f"world/crane_joints/{name}", indexes=index, columns=columns)
 
 
 def _write_events(rr, rec, session: ReviewSession) -> None:

@@ -42,7 +42,8 @@ def swing_joint_rad(q: tuple[float, float, float, float], deck_angle_rad: float 
 
 
 def joint_positions(q: tuple[float, float, float, float], deck_angle_rad: float = 0.0) -> tuple[float, ...]:
-    """q1, q2, q3 and payload_swing, the URDF's joint values of a plant state (rad, rad, m, rad)."""
+    """q1, q2, q3 and payload_swing, the URDF's joint values of a plant state (rad, rad, m, rad); floats, or
+    numpy arrays of samples (q as four columns)."""
     return (q[0], q[1], q[2], swing_joint_rad(q, deck_angle_rad))
 
 
@@ -143,6 +144,16 @@ class UrdfFrames:
                 rotation = (axis[0] * s, axis[1] * s, axis[2] * s, math.cos(value / 2))
             out.append(JointFrame(parent, child, translation, rotation))
         return out
+
+
+def crane_urdf_of_config(rig: dict) -> str:
+    """The URDF of a recording's resolved rig (its ``config["rig"]`` table, plain values)."""
+    from types import SimpleNamespace
+
+    g, payload = rig["geometry"], rig["payload"]
+    geometry = SimpleNamespace(link1_length_m=g["link1_length_m"], link2_length_m=g["link2_length_m"],
+                               q_min=tuple(g["q_min"]), q_max=tuple(g["q_max"]), base_offset_m=tuple(g["base_offset_m"]))
+    return crane_urdf(SimpleNamespace(geometry=geometry, payload=SimpleNamespace(com_distance_m=payload["com_distance_m"])))
 
 
 def main(argv: list[str] | None = None) -> int:
