@@ -179,3 +179,34 @@ def test_the_crane_urdf_and_its_link_frames_put_the_payload_where_the_plant_had_
         assert np.allclose(tool - r0, state.tool_local, atol=1e-9)
         # paper-c's deck does not turn: W is the platform frame shifted by the heave
         assert np.allclose(payload - r0 + [0.0, state.heave], state.payload_global, atol=1e-9)
+
+
+def test_a_replay_is_served_too(served, tmp_path):
+    """`hil view --foxglove` beside `hil replay`: the replay's taps reach the client with the recorded values."""
+    from hil.playback import replay
+    from hil.playback.foxglove_bridge import bridge_process
+    from hil.transport.config import ZenohEndpoints
+    from hil.transport.router import RouterProcess
+
+    _, mcap_path = served
+    topic = f"hil/{SESSION}/plant/state"
+    port = _free_loopback_port()
+    with RouterProcess(["tcp/127.0.0.1:0"]) as router:
+        endpoint = router.endpoints[0]
+        bridge = bridge_process(SESSION, endpoint, "paper-c", [], port=port).start()
+        client = subprocess.Popen(["node", str(CLIENT_DIR / "client.js"), f"ws://127.0.0.1:{port}", topic, "60"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert bridge.subscribed.wait(30), "the client did not subscribe"
+            replay.republish(mcap_path, ZenohEndpoints(mode="client", connect=(endpoint,)), speed=2.0)
+        finally:
+            bridge.stop()  # the bridge's close ends the client
+            stdout, stderr = client.communicate(timeout=30)
+    assert client.returncode == 0, stderr
+    got = json.loads(stdout)["topics"][topic]["messages"]
+    cls = message_class_by_name("heave_hil.PlantState")
+    recorded = {d["header"]["seq"]: d for d in (_as_dict(cls, p) for p in _recorded(mcap_path)[1][topic])}
+    assert len(got) >= TAP_SAMPLES // 2, len(got)  # the replay's taps: every 10th sample once the bridge matched
+    for m in got:
+        assert int(m["message"]["header"]["seq"]) % 10 == 0
+        assert m["message"] == recorded[m["message"]["header"]["seq"]]
