@@ -82,3 +82,22 @@ def test_a_recording_with_no_control_period_gets_one_line_from_metrics_and_revie
         assert "Traceback" not in r.stderr, r.stderr
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert len(lines) == 1 and "control period" in lines[0], (args, r.stderr)
+
+
+def test_foxglove_flags_get_one_clear_line(free_port):
+    import socket
+
+    with socket.socket() as taken:  # a port someone else holds: the bridge says so and exits 1
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        busy = hil("view", "--foxglove", "--session", "s", "--port", str(port), "--connect", f"tcp/127.0.0.1:{free_port()}")
+    assert busy.returncode == 1 and f"cannot serve on 127.0.0.1:{port}" in busy.stderr, busy.stderr
+    for args, needle in [
+        (("view", "--foxglove", "--port", "70000"), "--port 70000: expected 0-65535"),
+        (("run", "paper-c", "--foxglove-port", "-1"), "--foxglove-port -1: expected 0-65535"),
+        (("run", "paper-c", "--foxglove-wait-s", "5"), "need --foxglove-port"),
+    ]:
+        r = hil(*args)
+        assert r.returncode == 2, (args, r.stdout, r.stderr)
+        assert needle in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
