@@ -387,8 +387,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["router"]:  # argparse's REMAINDER refuses a leading --flag: hand the rest over as is
         return cmd_router(argparse.Namespace(rest=argv[1:]))
     if argv[:1] == ["view"]:  # the same (hil view --foxglove ..., hil view --session ...)
-        return cmd_view(argparse.Namespace(rest=argv[1:]))
-    args = build_parser().parse_args(argv)
+        args = argparse.Namespace(rest=argv[1:], func=cmd_view)
+    else:
+        args = build_parser().parse_args(argv)
     if argv[:1] in (["run"], ["up"]):  # the commands that start services for a session
         _stop_on_signals()
     try:

@@ -251,10 +251,10 @@ def run_bridge(session: str, endpoints, urdf: str, *, host: str = DEFAULT_HOST, 
 def scenario_urdf(scenario: str, overrides: list[str]) -> str:
     """The URDF of a scenario's true rig (as `hil run`'s recorder attaches it)."""
     from hil.review.urdf import crane_urdf
-    from hil.scenario.build import build
+    from hil.scenario.build import rigs
     from hil.scenario.schema import load_scenario
 
-    return crane_urdf(build(load_scenario(scenario, overrides)).plant.rig)
+    return crane_urdf(rigs(load_scenario(scenario, overrides))[1])
 
 
 def bridge_process(session: str, connect: str, scenario: str, overrides: list[str], *, host: str = DEFAULT_HOST,
@@ -287,6 +287,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import zenoh
+
     from hil.playback.live_viewer import lower_own_priority
     from hil.transport.config import endpoints_from_args
 
@@ -311,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
                            announce=lambda topic: print(f"{SUBSCRIBED_PREFIX}{topic}", flush=True))
     except RuntimeError as exc:  # the SDK's bind error: the port is taken, the address is not this host's
         print(f"hil view --foxglove: cannot serve on {args.host}:{args.port}: {exc}", file=sys.stderr)
+        return 1
+    except zenoh.ZError as exc:  # no router where --connect says
+        print(f"hil view --foxglove: cannot join the session's Zenoh network: {exc}", file=sys.stderr)
         return 1
     print(f"done received={stats.received} forwarded={stats.forwarded} undecodable={stats.undecodable} "
           f"subscriptions={stats.subscriptions} clients={len(stats.clients)}", flush=True)

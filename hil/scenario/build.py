@@ -145,12 +145,18 @@ def spec_profile(loaded: LoadedScenario) -> pm.HeaveProfile:
     return build_profile(spec, base_dir=Path(loaded.source).resolve().parent, mcap_loader=load_mcap_record)
 
 
-def build(loaded: LoadedScenario) -> SessionSetup:
-    sc = loaded.scenario
-    rig_file = sc.rig_file or REFERENCE_RIG_FILE
-    rig = load_rig(rig_file, loaded.rig_patch, patch_source=loaded.source)  # the controller's nominal model
+def rigs(loaded: LoadedScenario) -> tuple[Rig, Rig]:
+    """The controller's nominal rig and the plant's true one ([plant.rig] patched over it)."""
+    rig_file = loaded.scenario.rig_file or REFERENCE_RIG_FILE
+    rig = load_rig(rig_file, loaded.rig_patch, patch_source=loaded.source)
     true_rig = rig if not loaded.plant_rig_patch else load_rig(
         rig_file, merge(loaded.rig_patch, loaded.plant_rig_patch, patch_source=loaded.source), patch_source=loaded.source)
+    return rig, true_rig
+
+
+def build(loaded: LoadedScenario) -> SessionSetup:
+    sc = loaded.scenario
+    rig, true_rig = rigs(loaded)  # the controller's nominal model, the plant's truth
     plant = PlantParams(true_rig, sc.plant.valve_flow_scale, sc.plant.payload_mass_scale)
     if sc.platform.profile == "sine" and sc.platform.amplitude_m > 0.0:
         profile: pm.HeaveProfile = pm.SineHeave(
