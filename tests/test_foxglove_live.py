@@ -24,8 +24,9 @@ from tests.conftest import _free_loopback_port  # module-scoped: the fixture is 
 
 CLIENT_DIR = Path(__file__).resolve().parent / "foxglove_client"
 SESSION = "local"
-TOPICS = [f"hil/{SESSION}/{name}" for name in ("controller/command", "controller/status", "plant/state",
-                                               "plant/measurement", "viz/crane", "viz/log", "viz/crane_tf")]
+# viz/log first: the run starts on the client's first subscription, and the armed event comes at once
+TOPICS = [f"hil/{SESSION}/{name}" for name in ("viz/log", "controller/command", "controller/status", "plant/state",
+                                               "plant/measurement", "viz/crane", "viz/crane_tf")]
 DURATION_S = 2.0
 TAP_SAMPLES = int(DURATION_S * 200) // 10  # 200 Hz streams, every 10th sample on their tap
 
@@ -79,6 +80,14 @@ def served(tmp_path_factory):
     return got, out
 
 
+def _assert_tapped(topic: str, seqs: list[int]) -> None:
+    """A tap's samples: every 10th from the first put after the publisher saw the bridge's subscriber (Zenoh's
+    matching notice; the first tick waited for the client, the notice may still come a tick or so later),
+    then every 10th to the session's end, nothing lost on loopback."""
+    assert len(seqs) >= 5 and seqs[-1] >= 10 * TAP_SAMPLES - 10, (topic, seqs)
+    assert seqs == list(range(seqs[0], seqs[-1] + 1, 10)), (topic, seqs)
+
+
 def test_the_client_decodes_what_was_recorded_at_the_same_seq(served):
     got, mcap_path = served
     received = got["topics"]
@@ -88,9 +97,7 @@ def test_the_client_decodes_what_was_recorded_at_the_same_seq(served):
         got = received[topic]
         cls = message_class_by_name(got["schemaName"])
         recorded = {d["header"]["seq"]: d for d in (_as_dict(cls, p) for p in payloads[topic])}
-        # the tap: every 10th sample from seq 0 (the first tick waited for the client), nothing lost on loopback
-        seqs = [m["message"]["header"]["seq"] for m in got["messages"]]
-        assert seqs == [str(10 * k) for k in range(TAP_SAMPLES)], (topic, seqs)
+        _assert_tapped(topic, [int(m["message"]["header"]["seq"]) for m in got["messages"]])
         for m in got["messages"]:
             assert m["message"] == recorded[m["message"]["header"]["seq"]], topic
 
@@ -167,7 +174,7 @@ def test_the_crane_urdf_and_its_link_frames_put_the_payload_where_the_plant_had_
     states = {m.header.publish_time_ns: m for m in map(cls.FromString, payloads[f"hil/{SESSION}/plant/state"])}
     r0 = np.array(load_rig(REFERENCE_RIG_FILE).geometry.base_offset_m)
     frames = got["topics"][f"hil/{SESSION}/viz/crane_tf"]["messages"]
-    assert len(frames) == TAP_SAMPLES
+    assert len(frames) >= 5  # one per plant/state tap sample once subscribed
     for m in frames:
         transforms = m["message"]["transforms"]
         stamp = int(transforms[0]["timestamp"]["seconds"]) * 10**9 + transforms[0]["timestamp"]["nanos"]
@@ -206,7 +213,6 @@ def test_a_replay_is_served_too(served, tmp_path):
     got = json.loads(stdout)["topics"][topic]["messages"]
     cls = message_class_by_name("heave_hil.PlantState")
     recorded = {d["header"]["seq"]: d for d in (_as_dict(cls, p) for p in _recorded(mcap_path)[1][topic])}
-    assert len(got) >= TAP_SAMPLES // 2, len(got)  # the replay's taps: every 10th sample once the bridge matched
+    _assert_tapped(topic, [int(m["message"]["header"]["seq"]) for m in got])  # the replay's publishers tap as the services'
     for m in got:
-        assert int(m["message"]["header"]["seq"]) % 10 == 0
         assert m["message"] == recorded[m["message"]["header"]["seq"]]

@@ -19,7 +19,7 @@ const descriptor = require("protobufjs/ext/descriptor");
 
 const SDK_SUBPROTOCOL = "foxglove.sdk.v1";
 const [url, topicList, timeoutArg, assetUri, churnArg] = process.argv.slice(2);
-const wanted = new Set(topicList.split(","));
+const wanted = new Set(topicList.split(",")); // insertion-ordered: subscribed in this order
 const deadline = Date.now() + 1000 * Number(timeoutArg);
 const seen = {}; // topic -> {schemaName, ..., type, messages}
 const bySubscription = new Map();
@@ -88,7 +88,10 @@ function connect() {
       ? { data: Buffer.from(response.data.buffer, response.data.byteOffset, response.data.byteLength).toString("base64") }
       : { error: response.error };
   });
-  client.on("advertise", (channels) => {
+  client.on("advertise", (advertised) => {
+    // in the order given: a server that starts on the first subscription sees the first topic's at least
+    const order = [...wanted];
+    const channels = [...advertised].sort((a, b) => order.indexOf(a.topic) - order.indexOf(b.topic));
     for (const channel of channels) {
       if (!wanted.has(channel.topic) || channel.topic in seen) continue;
       let type;
