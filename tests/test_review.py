@@ -173,6 +173,22 @@ def test_rrd_holds_time_series_and_the_moving_rig(recordings, tmp_path):
     crane = batches["/world/platform/crane"]
     strips = crane.column(crane.schema.names.index("LineStrips3D:strips"))
     assert len(strips[0]) == 1 and len(strips[0][0]) == 4  # one strip: base, joint 2, tool, payload
+    # the crane's URDF, loaded by rerun, moved per sample by its joints (q4 as the swing joint's angle from the boom)
+    from hil.review.urdf import JOINTS, swing_joint_rad
+
+    assert "/world/heave_hil_crane/visual_geometries/payload/visual_0" in columns
+    for joint in JOINTS:
+        assert rows[f"/world/crane_joints/{joint}"] == viz_rows, joint
+    swing = batches["/world/crane_joints/payload_swing"]
+    assert {"Transform3D:parent_frame", "Transform3D:child_frame"} <= set(swing.schema.names)
+    t_ns = np.asarray(swing.column(swing.schema.names.index(TIMELINE)).cast("int64"))
+    xyzw = np.asarray(swing.column(swing.schema.names.index("Transform3D:quaternion")).to_pylist())[:, 0, :]
+    angle = -2 * np.arctan2(xyzw[:, 1], xyzw[:, 3])  # about -y (hil.review.urdf)
+    state = s.streams[f"hil/{s.session_name}/plant/state"]
+    at = np.searchsorted(np.asarray(state["header.t"]), t_ns * 1e-9 - 1e-9)
+    q = np.asarray(state["q"])[at]
+    expected = swing_joint_rad((q[:, 0], q[:, 1], q[:, 2], q[:, 3]))
+    assert np.allclose(np.angle(np.exp(1j * (angle - expected))), 0.0, atol=1e-6)  # float32 quaternions
 
 
 def _rerun_cli() -> str:
@@ -274,17 +290,62 @@ def test_html_page_has_metrics_figures_and_metadata(html_review):
     assert "http://" not in page.replace("http://www.w3.org", "") and "<script" not in page  # self-contained
 
 
+# What the browser test adds to a copy of the page (the page itself has no script): every error event
+# (a script's, or a resource that failed) and console.error call, then on load the figures' state, the
+# metrics table's cells and every resource the page fetched, written into the DOM that --dump-dom prints.
+_PROBE_HEAD = """<script>window.__errors = [];
+addEventListener("error", e => __errors.push(String(e.message || (e.target && (e.target.src || e.target.href)) || "error")), true);
+const __consoleError = console.error; console.error = (...a) => { __errors.push(a.join(" ")); __consoleError(...a); };
+</script>"""
+_PROBE_BODY = """<script>addEventListener("load", () => {
+  const figures = [...document.images].map(i => ({alt: i.alt, loaded: i.complete && i.naturalWidth > 0}));
+  const table = [...document.getElementById("metrics").rows].map(r => [...r.cells].map(c => c.textContent));
+  const fetched = performance.getEntriesByType("resource").map(e => e.name);
+  const out = document.createElement("pre"); out.id = "__probe";
+  out.textContent = JSON.stringify({figures, table, fetched, errors: __errors});
+  document.body.appendChild(out);
+});</script>"""
+BROWSER_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync")
+
+
+def _cell(value) -> str:
+    """A metrics.json value as the page's table writes it (hil.review.html._fmt; NaN is null in the JSON)."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return "-" if value is None else str(value)
+
+
 def test_html_page_renders_in_a_real_browser(html_review, tmp_path):
+    import html as html_mod
+
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
-        pytest.skip("chromium is not installed (apt-get install -y chromium)")
+        pytest.skip("chromium is not installed (apt-get install -y chromium; .ci/run installs it)")
+    page = html_review.html.read_text()
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.replace("<head>", "<head>" + _PROBE_HEAD, 1).replace("</body>", _PROBE_BODY + "</body>", 1))
     shot = tmp_path / "page.png"
     with tempfile.TemporaryDirectory() as profile:
-        subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                        "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-                        "--window-size=1200,1800", f"--screenshot={shot}", html_review.html.as_uri()],
-                       capture_output=True, timeout=60, check=False)
-    assert shot.exists(), "chromium wrote no screenshot"
+        dom = subprocess.run([browser, *BROWSER_FLAGS, f"--user-data-dir={profile}", "--virtual-time-budget=10000",
+                              "--dump-dom", probed.as_uri()], capture_output=True, text=True, timeout=90, check=False)
+    with tempfile.TemporaryDirectory() as profile:
+        subprocess.run([browser, *BROWSER_FLAGS, f"--user-data-dir={profile}", "--window-size=1200,1800",
+                        f"--screenshot={shot}", html_review.html.as_uri()], capture_output=True, timeout=90, check=False)
+    start = dom.stdout.find('<pre id="__probe">')
+    assert start >= 0, f"chromium ran no probe (exit {dom.returncode}): {dom.stderr[-500:]}"
+    probe = json.loads(html_mod.unescape(dom.stdout[start + len('<pre id="__probe">'):dom.stdout.index("</pre>", start)]))
+    assert probe["errors"] == []
+    assert len(probe["figures"]) == len(html_review.figures) == 2 and all(f["loaded"] for f in probe["figures"]), probe
+    assert all(url.startswith("data:") for url in probe["fetched"]), probe["fetched"]  # nothing from any network
+    # the metrics table holds metrics.json's values: one column per file, one row per metric
+    document = json.loads(html_review.metrics_json.read_text())["files"]
+    header, *rows = probe["table"]
+    assert header[1:] == [Path(f["path"]).name for f in document]
+    table = {row[0]: row[1:] for row in rows}
+    for i, f in enumerate(document):
+        for name, value in {**f["metrics"], **f["session"]}.items():
+            assert table[name][i] in ({_cell(value)} | ({"nan"} if value is None else set())), (name, f["path"])
     data = shot.read_bytes()
     assert data.startswith(PNG_MAGIC) and len(data) > 50_000  # a blank page is a few kB
 

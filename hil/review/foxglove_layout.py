@@ -17,8 +17,13 @@ from pathlib import Path
 
 from hil.transport import keys
 
+CRANE_TF_TOPIC = "viz/crane_tf"  # hil.playback.foxglove_bridge's (the URDF's link frames)
+URDF_URI = "package://heave_hil/crane.urdf"  # the bridge serves the crane's URDF under this asset URI
+
 DEFAULT_SESSION = "local"
 SHIPPED = Path(__file__).resolve().parents[2] / "deploy" / "foxglove" / "heave-hil-layout.json"
+SHIPPED_LIVE = SHIPPED.with_name("heave-hil-live-layout.json")  # for `hil view --foxglove` / `hil run --foxglove-port`
+LIVE_WINDOW_S = 30.0  # what a live plot shows: the last 30 s
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd")
 
 
@@ -42,8 +47,9 @@ def _split(direction: str, first, second, percent: float) -> dict:
     return {"direction": direction, "first": first, "second": second, "splitPercentage": percent}
 
 
-def build_layout(session: str = DEFAULT_SESSION) -> dict:
-    """The layout as a dict (JSON-ready) for recordings of ``session``."""
+def build_layout(session: str = DEFAULT_SESSION, *, live: bool = False) -> dict:
+    """The layout as a dict (JSON-ready) for recordings of ``session``; ``live``: for a session served by
+    `hil view --foxglove` (plots follow the last 30 s, the Log panel shows the bridge's viz/log)."""
     crane, platform = keys.topic(session, "viz/crane"), keys.topic(session, "viz/platform")
     state, status = keys.topic(session, "plant/state"), keys.topic(session, "controller/status")
     command = keys.topic(session, "controller/command")
@@ -91,9 +97,23 @@ def build_layout(session: str = DEFAULT_SESSION) -> dict:
         # Foxglove's Log panel reads foxglove.Log; the events stream is heave_hil.Event, so the
         # table shows it field by field, and the Log panel shows viz/log when a recorder writes it.
         "Table!events": {"foxglovePanelTitle": "events", "topicPath": keys.topic(session, "events")},
-        "RosOut!log": {"foxglovePanelTitle": "log (foxglove.Log)", "topicToRender": f"{keys.session_prefix(session)}/viz/log",  # not in the registry: nothing writes it yet
+        "RosOut!log": {"foxglovePanelTitle": "log (foxglove.Log)", "topicToRender": f"{keys.session_prefix(session)}/viz/log",  # the live bridge's (not recorded)
                        "searchTerms": [], "minLogLevel": 1},
     }
+    if live:  # a running session: the plots scroll with it; the bridge writes the events as foxglove.Log
+        for panel in config.values():
+            if "paths" in panel:
+                panel["followingViewWidth"] = LIVE_WINDOW_S
+        config["RosOut!log"]["foxglovePanelTitle"] = "events (foxglove.Log from the bridge)"
+        # the crane drawn from its URDF (the bridge serves it as an asset) at the link frames of viz/crane_tf;
+        # the SceneUpdate's line drawing stays available, hidden
+        rig = config["3D!rig"]
+        rig["foxglovePanelTitle"] = "rig (platform transform + the crane's URDF at viz/crane_tf)"
+        rig["topics"] = {crane: {"visible": False}, platform: {"visible": True},
+                         f"{keys.session_prefix(session)}/{CRANE_TF_TOPIC}": {"visible": True}}
+        rig["layers"]["crane-urdf"] = {"layerId": "foxglove.Urdf", "instanceId": "crane-urdf", "label": "crane (URDF)",
+                                       "visible": True, "sourceType": "url", "url": URDF_URI, "framePrefix": "",
+                                       "displayMode": "visual", "order": 2}
     layout = _split(
         "row",
         _split("column", "3D!rig", _split("row", "Table!events", "RosOut!log", 60), 65),
@@ -105,16 +125,17 @@ def build_layout(session: str = DEFAULT_SESSION) -> dict:
             "playbackConfig": {"speed": 1.0}, "layout": layout}
 
 
-def layout_json(session: str = DEFAULT_SESSION) -> str:
-    return json.dumps(build_layout(session), indent=2) + "\n"
+def layout_json(session: str = DEFAULT_SESSION, *, live: bool = False) -> str:
+    return json.dumps(build_layout(session, live=live), indent=2) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--session", default=DEFAULT_SESSION, help="session name in the topics (hil/<session>/...)")
     parser.add_argument("--out", default=None, help="file to write (default: stdout)")
+    parser.add_argument("--live", action="store_true", help="the layout for a live session (hil view --foxglove)")
     args = parser.parse_args(argv)
-    text = layout_json(args.session)
+    text = layout_json(args.session, live=args.live)
     if args.out:
         Path(args.out).write_text(text, encoding="utf-8")
     else:
