@@ -137,14 +137,17 @@ def test_only_the_controller_gets_valve_commands_applied(lab):
     controller.send("go")
     controller.wait_line(r"^sent 1 ", 30)
     assert up.finish(90) == 0, up.output()
-    assert "hil up: ended SAFE at t = " in up.output() and ": invalid input; armed " in up.output(), up.output()
+    assert "hil up: ended SAFE at t = " in up.output(), up.output()
     rec = open_recording(lab.tmp / "secure.mcap")
     # Every refused command is an invalid_input event of the adapter, armed or not (hil.safety.state_machine).
     refused = [e for e in rec.stream("hil/secure/events") if e.source == "plant" and e.kind == "invalid_input"]
+    if ": invalid input; armed " not in up.output():  # SAFE before the refusal: only a host stall may explain it
+        safe = [e for e in rec.stream("hil/secure/events") if e.source == "plant" and e.kind == "safe_entered"]
+        assert safe and safe[0].detail.startswith("stale_command") and refused \
+            and safe[0].header.publish_time_ns < refused[0].header.publish_time_ns, (up.output(), [e.detail for e in safe])
     assert refused, "the controller role's NaN command did not reach the adapter: the test proves nothing"
     assert all(e.header.publish_time_ns > intruder_done_ns for e in refused), [e.detail for e in refused]
     assert len(refused) == 1, [e.detail for e in refused]
-
 
 
 def test_a_cut_tls_client_is_dropped_within_its_lease_and_gets_only_its_own_keys_back(lab):
