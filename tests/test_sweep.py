@@ -104,6 +104,19 @@ def test_a_cell_that_cannot_be_built_stops_it_naming_the_cell(tmp_path):
     assert not (tmp_path / "r" / "results.parquet").exists()
 
 
+def test_a_scenario_that_needs_the_services_is_refused_and_one_that_needs_the_python_loop_says_so(tmp_path):
+    done = hil_in_process("sweep", "paper-c-link-faults", "--grid", "controller.kp_per_s=6", "--workers", "1",
+                          "--out", str(tmp_path / "r"), "--quiet")
+    assert done.returncode == 2 and "need the services as processes over Zenoh" in done.stderr, done
+    assert done.stderr.strip().splitlines()[-1].startswith("hil: error: cell 0 (kp_per_s=6): ")
+    done = hil_in_process("sweep", "paper-c", "--grid", "transport.delay_s=0.005", *SHORT, "--workers", "1",
+                          "--out", str(tmp_path / "d"), "--quiet")
+    assert done.returncode == 0, done
+    assert "1 cell(s) need the Python loop (a transport delay): they run slower" in done.stderr, done.stderr
+    row = pq.read_table(tmp_path / "d" / "results.parquet").to_pylist()[0]
+    assert (row["status"], row["loop"], row["note"]) == ("ok", "python", "Python loop: a transport delay")
+
+
 # --- runs, engines, resume ---------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")

@@ -70,6 +70,7 @@ def check_cell(task: Task) -> dict:
     as a session would be (every key, type and range; the motion against the platform's envelope)."""
     import platform_motion as pm
     from hil.scenario.build import build
+    from hil.scenario.events import process_only_events
     from hil.sim import compiled as sim_compiled
 
     try:
@@ -80,6 +81,10 @@ def check_cell(task: Task) -> dict:
         except pm.EnvelopeError as exc:
             return {"status": "unplayable", "note": f"beyond the {loaded.scenario.platform.geometry} envelope: {exc}",
                     "loop": "", "config": config}
+        services = process_only_events(loaded)
+        if services:  # hil sim refuses them too: they need the services as processes over Zenoh
+            return {"status": "error", "note": f"{', '.join(services)} need the services as processes over Zenoh "
+                    "(`hil run`); a sweep runs its cells in process", "loop": "", "config": config}
         why = sim_compiled.unsupported(setup)
         return {"status": "playable", "note": ("Python loop: " + ", ".join(why)) if why else "",
                 "loop": "python" if why else "compiled", "config": config}
