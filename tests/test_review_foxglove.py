@@ -74,3 +74,13 @@ def test_the_live_layout_is_shipped_and_reads_only_channels_the_bridge_serves():
     used |= {re.match(r"(hil/[^.]+)\.", p["value"]).group(1) for panel in config.values() for p in panel.get("paths", [])}
     assert used <= served, sorted(used - served)
     assert all(panel["followingViewWidth"] > 0 for panel in config.values() if "paths" in panel)
+
+
+def test_the_bridge_offers_no_control_stream_but_through_its_tap():
+    from hil.playback.foxglove_bridge import bridged_channels
+    from hil.transport import keys
+
+    channels = {c.topic: c for c in bridged_channels("local")}
+    assert "hil/local/lockstep/tick" not in channels  # a subscriber of the ticks would be one more receiver of each
+    for name in ("controller/command", "plant/measurement", "platform/state"):
+        assert channels[f"hil/local/{name}"].zenoh_keys == (keys.viz_tap_key(f"hil/local/{name}"),)

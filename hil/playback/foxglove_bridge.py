@@ -16,7 +16,8 @@ Zenoh, schemas the FileDescriptorSets the recorder writes into the MCAP):
   one per plant/state tap sample: what robot_state_publisher would send);
 * the events verbatim, and as foxglove.Log on ``viz/log`` (Foxglove's Log panel);
 * every other recorded stream (health, plant/timing, recorder/status, ...) at full rate, subscribed
-  on Zenoh only while a Foxglove client subscribes to its channel.
+  on Zenoh only while a Foxglove client subscribes to its channel; never a control stream without a
+  tap (lockstep/tick: a subscriber of it would be one more receiver of every tick).
 
 Off the control path by construction: the tapped streams arrive through the taps (no copy of a full
 control stream), samples land in bounded Zenoh ring channels filled without Python (the oldest go
@@ -74,6 +75,8 @@ def bridged_channels(session: str) -> list[BridgedChannel]:
     tapped = set(keys.VIZ_TAPPED)
     for spec in keys.STREAMS:
         if spec.kind != "publish" or not spec.recorded or spec.service.startswith("@"):
+            continue
+        if spec.control and spec.name not in tapped:  # a control stream reaches a viewer only through its tap
             continue
         cls = keys.message_class(spec)
         for owner in keys.SERVICES if spec.service == keys.EACH_SERVICE else (None,):
