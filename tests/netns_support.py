@@ -225,7 +225,7 @@ def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = N
     # Nothing reached an input as another stream's (after a TLS reconnect into a stale session it did).
     assert not [e.detail for e in events if e.kind == "invalid_input"]
     # Scheduled as hil run schedules a real-time session (the manifest's default), each on its own host.
-    scheduling = {e.source: e.detail for e in rec.stream(f"hil/{session}/events") if "real-time scheduling:" in e.detail}
+    scheduling = {e.source: e.detail for e in events if "real-time scheduling:" in e.detail}
     assert set(scheduling) == {"recorder", "controller", "platform", "plant"}, scheduling
     if os.geteuid() == 0:  # the tests' hosts allow it (CI runs as root)
         assert "SCHED_FIFO 50" in scheduling["plant"] and "SCHED_FIFO 40" in scheduling["recorder"], scheduling
@@ -240,10 +240,10 @@ def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = N
     t_rearm = t[rearmed][0]
     assert np.all(arm_state[(t >= first_safe) & (t < t_rearm)] == "SAFE")  # nothing re-armed by itself
     assert np.all(u[(t >= first_safe) & (t < t_rearm)] == 0.0)
-    armed_events = [e for e in rec.stream(f"hil/{session}/events") if e.source == "plant" and e.kind == "armed"]
+    armed_events = [e for e in events if e.source == "plant" and e.kind == "armed"]
     assert len(armed_events) >= 2, [e.detail for e in armed_events]  # hil up's arm, then the operator's
     if not np.any(u[rearmed] > 0.0):
-        stale = [e.detail for e in rec.stream(f"hil/{session}/events")
+        stale = [e.detail for e in events
                  if e.source == "plant" and e.kind == "safe_entered" and e.header.t > t_rearm]
         if stale and all(d.startswith("stale_command") for d in stale):
             pytest.skip(f"the loaded host stalled the loop right after the re-arm (deadman): {stale[0]}")

@@ -64,10 +64,12 @@ def keyed_subscriber(session, name: str) -> None:
 
 
 def keyed_publisher(session, name: str) -> None:
+    import zenoh
+
     t0 = time.monotonic()
-    session.liveliness().declare_subscriber(
+    watch = session.liveliness().declare_subscriber(  # kept: the lines below are this probe's output
         f"hil/{name}/@live/plant", history=True,
-        handler=lambda s: print(f"{'joined' if s.kind == zenoh_kind().PUT else 'left'} {time.monotonic() - t0:.3f}",
+        handler=lambda s: print(f"{'joined' if s.kind == zenoh.SampleKind.PUT else 'left'} {time.monotonic() - t0:.3f}",
                                 flush=True))
     publishers = [(session.declare_publisher(f"hil/{name}/{stream}"), stream.encode().ljust(300, b".")) for stream in KEYED]
     end = t0 + 120  # bounded: the test stops it long before
@@ -75,11 +77,7 @@ def keyed_publisher(session, name: str) -> None:
         for publisher, payload in publishers:
             publisher.put(payload)
         threading.Event().wait(0.002)  # the publication rate, not synchronisation
-
-
-def zenoh_kind():
-    import zenoh
-    return zenoh.SampleKind
+    del watch
 
 
 def main(argv: list[str]) -> int:

@@ -33,6 +33,7 @@ from hil.transport.config import DEFAULT_ROUTER_ENDPOINT, ZenohEndpoints, make_z
 
 READY_PREFIX = "ready "
 ROUTER_PREFIX = "hil/@router"
+ZENOH_DEFAULT_LEASE_MS = 10_000  # what a router without --lease-ms gives its clients
 
 
 def router_key(site: str) -> str:
@@ -58,9 +59,6 @@ def _bound_locators(session: zenoh.Session, fallback: Sequence[str]) -> list[str
     except (zenoh.ZError, KeyError, ValueError):
         pass  # admin space off or unreadable: report what we were asked to listen on
     return list(fallback)
-
-
-ZENOH_DEFAULT_LEASE_MS = 10_000
 
 
 def _wmem_max_bytes() -> int:
