@@ -80,11 +80,11 @@ def served(tmp_path_factory):
     return got, out
 
 
-def _assert_tapped(topic: str, seqs: list[int]) -> None:
+def _assert_tapped(topic: str, seqs: list[int], to_the_end: bool = True) -> None:
     """A tap's samples: every 10th from the first put after the publisher saw the bridge's subscriber (Zenoh's
     matching notice; the first tick waited for the client, the notice may still come a tick or so later),
-    then every 10th to the session's end, nothing lost on loopback."""
-    assert len(seqs) >= 5 and seqs[-1] >= 10 * TAP_SAMPLES - 10, (topic, seqs)
+    then every 10th to the session's end (to_the_end), nothing lost on loopback."""
+    assert len(seqs) >= 5 and (not to_the_end or seqs[-1] >= 10 * TAP_SAMPLES - 10), (topic, seqs)
     assert seqs == list(range(seqs[0], seqs[-1] + 1, 10)), (topic, seqs)
 
 
@@ -213,6 +213,8 @@ def test_a_replay_is_served_too(served, tmp_path):
     got = json.loads(stdout)["topics"][topic]["messages"]
     cls = message_class_by_name("heave_hil.PlantState")
     recorded = {d["header"]["seq"]: d for d in (_as_dict(cls, p) for p in _recorded(mcap_path)[1][topic])}
-    _assert_tapped(topic, [int(m["message"]["header"]["seq"]) for m in got])  # the replay's publishers tap as the services'
+    # The replay's publishers tap as the services' do. Not to its end: the bridge stops when the replay has put
+    # its last sample, which may then still be on its way (seen once beside a busy process: up to seq 384 of 394).
+    _assert_tapped(topic, [int(m["message"]["header"]["seq"]) for m in got], to_the_end=False)
     for m in got:
         assert m["message"] == recorded[m["message"]["header"]["seq"]]
