@@ -63,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--priority", choices=("both", "on", "off"), default="both",
                    help="with --rt-priority (SCHED_FIFO + CPU pinning), without, or both")
     p.add_argument("--floor-n", type=int, default=3000)
+    p.add_argument("--loop-link", action="append", choices=("router", "peer", "mesh"),
+                   help="hil run --loop-link layouts to run (repeatable; default: router)")
     args = p.parse_args(argv)
     info = cores()
     print(f"real-time loop: paper-c, {args.duration_s:g} s per run, {info['usable_cores']} usable cores "
@@ -73,11 +75,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{f['rtt_p999_us']:6.0f} us  {f['round_trips_per_s']:5.0f} round trips/s", flush=True)
     priorities = {"both": [False, True], "on": [True], "off": [False]}[args.priority]
     with tempfile.TemporaryDirectory() as tmp:
-        for rate in args.rates:
-            for rt in priorities:
-                out = Path(tmp) / f"loop-{rate:g}-{int(rt)}.mcap"
+        for rate, link, rt in [(r, k, p) for r in args.rates for k in args.loop_link or ["router"] for p in priorities]:
+                out = Path(tmp) / f"loop-{rate:g}-{link}-{int(rt)}.mcap"
                 outcome = run_session("paper-c", [f"duration_s={args.duration_s}", f"rig.timing.control_rate_hz={rate}"],
-                                      mode="real-time", out=out, verbose=False, rt_priority=rt)
+                                      mode="real-time", out=out, verbose=False, rt_priority=rt, loop_link=link)
                 if not out.exists():
                     print(f"{rate:5.0f} Hz rt={'on' if rt else 'off'}: FAILED {outcome.failures}")
                     continue
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                     verdict.append(f"p99 {'met' if f['p99_us'] <= p99_target * 1e6 else 'NOT met'} (<= {p99_target * 1e3:g} ms)")
                 verdict.append(f"p50 {'met' if f['p50_us'] <= 1.3 * floor else 'NOT met'} (<= 1.3x floor)")
                 c = (outcome.metrics or {}).get("C_efficiency")
-                print(f"{rate:5.0f} Hz rt-priority {'on ' if rt else 'off'}: latency p50 {f['p50_us']:6.0f} us "
+                print(f"{rate:5.0f} Hz {link:>6} rt-priority {'on ' if rt else 'off'}: latency p50 {f['p50_us']:6.0f} us "
                       f"({f['p50_us'] / floor:.2f}x router floor)  p99 {f['p99_us']:6.0f} us  p99.9 {f['p999_us']:6.0f} us  "
                       f"max {f['max_us']:6.0f} us | missed {f['misses']}/{f['periods']} ({f['miss_fraction']:.3%}) | "
                       f"wake late p99 {f['wake_late_p99_us']:.0f} us | ARMED {f['armed_fraction']:.1%}"

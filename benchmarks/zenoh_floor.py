@@ -80,11 +80,12 @@ def measure_floor(
     warmup: int = 500,
     low_latency: bool = False,
     express: bool = True,
+    echo_cpu: int | None = None,
 ) -> dict:
     """Ping-pong `n` round trips `runs` times; the figures are medians over the runs.
 
     express=False publishes with Zenoh's defaults (batched, DATA priority) instead of the
-    control-path QoS.
+    control-path QoS. echo_cpu: the echo process's CPU (it inherits this process's scheduling).
     """
     if topology not in ("peer", "router"):
         raise ValueError(f"topology {topology!r}: expected 'peer' or 'router'")
@@ -111,7 +112,8 @@ def measure_floor(
             pongs: queue.SimpleQueue = queue.SimpleQueue()
             subscriber = session.declare_subscriber(PONG_KEY, lambda sample: pongs.put(None))
             publisher = session.declare_publisher(PING_KEY, **_qos(express))
-            child = subprocess.Popen([sys.executable, "-m", "benchmarks.zenoh_floor", "--role", "pong", *theirs])
+            child = subprocess.Popen([sys.executable, "-m", "benchmarks.zenoh_floor", "--role", "pong", *theirs,
+                                      *(["--cpu", str(echo_cpu)] if echo_cpu is not None else [])])
             _wait_for_echo(publisher, pongs, payload, child)
             _one_run(publisher, pongs, payload, warmup)
             results = [_one_run(publisher, pongs, payload, n) for _ in range(runs)]
@@ -163,6 +165,54 @@ def _qos(express: bool) -> dict:
     return publisher_qos("real-time", control=True) if express else {}
 
 
+def place_self(cpu: int | None, priority: int | None) -> None:
+    """Pin this process to `cpu` with SCHED_FIFO `priority`, and size Zenoh's runtimes as a service so
+    placed has them (hil.session.scheduling); before Zenoh starts, so that its threads inherit it all."""
+    from hil.session.scheduling import zenoh_runtime
+
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+        runtime = zenoh_runtime([cpu])
+        if runtime is not None:
+            os.environ.setdefault("ZENOH_RUNTIME", runtime)
+    if priority is not None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+
+def loop_placement() -> dict[str, int] | None:
+    """The CPUs the loop's plant and controller get here under --rt-priority, or None where this process
+    may not use SCHED_FIFO (not root, no CAP_SYS_NICE)."""
+    from hil.session.scheduling import default_cpus
+
+    allowed = os.sched_getaffinity(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        return None
+    return {name: default_cpus(name, allowed)[0] for name in ("plant", "controller")}
+
+
+def measure_loop_floor(n: int = 3000, payload_size: int = 150, *, runs: int = 3) -> dict | None:
+    """The peer floor placed as the real-time loop is: the ping process where the plant adapter runs and
+    the echo where the controller runs, both SCHED_FIFO at the loop's priority with the loop's Zenoh
+    runtimes. Both are children of this process (whose own Zenoh may be started already). None where
+    SCHED_FIFO is refused."""
+    from hil.session.scheduling import RT_PRIORITY
+
+    cpus = loop_placement()
+    if cpus is None:
+        return None
+    out = subprocess.run([sys.executable, "-m", "benchmarks.zenoh_floor", "--topology", "peer", "--n", str(n),
+                          "--runs", str(runs), "--payload", str(payload_size), "--json",
+                          "--cpu", str(cpus["plant"]), "--fifo", str(RT_PRIORITY),
+                          "--echo-cpu", str(cpus["controller"])],
+                         capture_output=True, text=True, timeout=120 + n * runs / 100)
+    if out.returncode != 0:
+        raise RuntimeError(f"loop floor failed: {out.stderr.strip().splitlines()[-1:]}")
+    return {**json.loads(out.stdout.strip().splitlines()[-1]), "placement": cpus}
+
+
 def _pong(mode: str, connect: list[str], low_latency: bool, express: bool) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -199,7 +249,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--role", choices=("ping", "pong"), default="ping", help=argparse.SUPPRESS)
     parser.add_argument("--mode", default="peer", help=argparse.SUPPRESS)
     parser.add_argument("--connect", action="append", default=[], help=argparse.SUPPRESS)
+    parser.add_argument("--cpu", type=int, default=None, help="pin this (the pinging) process to this CPU")
+    parser.add_argument("--fifo", type=int, default=None, metavar="PRIORITY",
+                        help="run both processes SCHED_FIFO at this priority")
+    parser.add_argument("--echo-cpu", type=int, default=None, help="pin the echo process to this CPU")
     args = parser.parse_args(argv)
+    place_self(args.cpu, args.fifo)
     if args.role == "pong":
         return _pong(args.mode, args.connect, args.low_latency, args.express)
     info = cores()
@@ -208,7 +263,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{info['usable_cores']} usable cores ({info['cpu_count']} CPUs)")
     for topology in args.topology or ["peer", "router"]:
         result = measure_floor(topology, args.n, args.payload, runs=args.runs,
-                               low_latency=args.low_latency, express=args.express)
+                               low_latency=args.low_latency, express=args.express, echo_cpu=args.echo_cpu)
         print(json.dumps(result) if args.json else _format(result), flush=True)
     return 0
 

@@ -30,7 +30,7 @@ from hil.scenario.build import SessionSetup, build
 from hil.scenario.schema import EventSpec, load_scenario
 from hil.messages.throttle import EventThrottle
 from hil.session.heartbeat import preparing
-from hil.session.scheduling import AUTO_CPU, default_cpus
+from hil.session.scheduling import AUTO_CPU, default_cpus, thread_priority, zenoh_runtime
 from hil.session.lockstep import Timeouts
 from hil.transport import keys
 from hil.transport.config import add_common_flags, endpoints_from_args
@@ -115,6 +115,7 @@ def apply_rt_priority(priority: int | None, cpus: list[int]) -> list[str]:
         threads = [int(task) for task in os.listdir("/proc/self/task")]
     except OSError:
         threads = [0]
+    python_names = {t.native_id: t.name for t in threading.enumerate()}
     for tid in threads:
         if cpus:
             try:
@@ -124,7 +125,7 @@ def apply_rt_priority(priority: int | None, cpus: list[int]) -> list[str]:
                 cpus = []
         if priority is not None:
             try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(thread_priority(priority, python_names.get(tid))))
             except (OSError, ValueError, AttributeError) as exc:
                 problems.append(f"SCHED_FIFO priority {priority} refused: {exc}")
                 priority = None
@@ -423,6 +424,10 @@ def main_of(name: str, description: str, run, *, module: str | None = None, add_
         except ValueError as exc:
             print(f"{name}: {exc}", file=sys.stderr, flush=True)
             sys.exit(2)
+    if args.time_mode == "real-time" and args.cpu:
+        runtime = zenoh_runtime(resolve_cpus(name, args.cpu))
+        if runtime is not None:  # Zenoh reads it once, as it starts its runtimes; a value set by hand stands
+            os.environ.setdefault("ZENOH_RUNTIME", runtime)
     service = Service(name, args)
     service.open()
     try:

@@ -198,3 +198,30 @@ def test_the_agent_forwards_a_services_heartbeats_as_preparing_events(tmp_path):
         ("preparing", "compiling the plant's kernels, 2 s")]
     assert events[-1].exit_code == 3 and events[-1].stderr_tail == ("plant: an ordinary line",)
     agent.stop_everything(timeout_s=5.0)
+
+
+def test_the_loop_runs_above_what_feeds_it_and_the_recorder_below_both():
+    from hil.session.scheduling import FEED_PRIORITY, RECORDER_PRIORITY, RT_PRIORITY, default_priority, thread_priority
+
+    assert default_priority("plant") == default_priority("controller") == RT_PRIORITY
+    assert RT_PRIORITY > default_priority("platform") == FEED_PRIORITY > default_priority("recorder") == RECORDER_PRIORITY
+    assert thread_priority(RT_PRIORITY, "health") == FEED_PRIORITY  # housekeeping never holds the loop's CPU
+    assert thread_priority(RT_PRIORITY, None) == thread_priority(RT_PRIORITY, "MainThread") == RT_PRIORITY
+    assert thread_priority(RECORDER_PRIORITY, "health") == RECORDER_PRIORITY  # never raised
+
+
+def test_a_service_pinned_to_one_cpu_gets_one_zenoh_worker_per_runtime():
+    from hil.session.scheduling import PINNED_ZENOH_RUNTIME, zenoh_runtime
+
+    assert zenoh_runtime([1]) == PINNED_ZENOH_RUNTIME and zenoh_runtime([0, 1]) is None and zenoh_runtime([]) is None
+    assert "rx: (handover: app)" in PINNED_ZENOH_RUNTIME and "tx: (worker_threads: 1)" in PINNED_ZENOH_RUNTIME
+
+
+def test_real_time_links_the_loop_peer_to_peer_and_lockstep_keeps_the_router():
+    from hil.session.processes import default_loop_link, peer_args
+
+    assert default_loop_link("real-time") == "peer" and default_loop_link("lockstep") == "router"
+    ends = {"plant": "tcp/127.0.0.1:1", "controller": "tcp/127.0.0.1:2"}
+    assert peer_args("peer", "plant", ends, []) == ["--mode", "peer", "--listen", ends["plant"]]
+    assert peer_args("peer", "controller", ends, ["plant"]) == ["--mode", "peer", "--connect", ends["plant"]]
+    assert peer_args("peer", "platform", ends, ["plant", "controller"]) == []  # the rest stay the router's clients

@@ -321,9 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", default="tcp/127.0.0.1:0",
                    help="the router's endpoint (default: a free loopback port, printed as 'router ...'); "
                         "tcp/127.0.0.1:7447 lets `hil arm` and friends find it without --connect")
-    p.add_argument("--loop-link", choices=("router", "peer", "mesh"), default="router",
-                   help="how the services reach each other: all through the router (default); plant <-> "
-                        "controller peer to peer (the lowest-latency path for the loop); or every service a peer")
+    p.add_argument("--loop-link", choices=("router", "peer", "mesh"), default=None,
+                   help="how the services reach each other: all through the router (lockstep's default); plant <-> "
+                        "controller peer to peer, one direct round trip per period (real time's default); or every "
+                        "service a peer")
     p.add_argument("--viewer", nargs="?", const="", default=None, metavar="RRD_OR_URL",
                    help="stream the session to rerun while it runs (hil.playback.live_viewer, its own process): an .rrd path, "
                         "or a viewer URL (bare --viewer: rerun+http://127.0.0.1:9876/proxy; start `rerun` first)")

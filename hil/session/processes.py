@@ -21,12 +21,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil.session.heartbeat import heartbeat_of
-from hil.session.scheduling import RT_PRIORITY, default_cpus, rt_flags
+from hil.session.scheduling import FEED_PRIORITY, RT_PRIORITY, default_cpus, rt_flags
 
 # How the services reach each other: "router" (all clients of it), "peer" (plant and controller
 # also linked directly, peer to peer: the lowest-latency path for the loop) or "mesh" (every
 # service a peer of every other); the runner is a client of the router in all three (peer_args).
 LOOP_LINKS = ("router", "peer", "mesh")
+
+
+def default_loop_link(mode: str) -> str:
+    """Real time links plant and controller directly: the measurement -> command exchange is then one
+    round trip between two processes, not two through the router (200 Hz, 20 s: latency p50 477 ->
+    336 us, p99 1348 -> 497 us; 500 Hz: missed deadlines 0.38 % -> 0.08 %; docs/realtime.md). Lockstep
+    keeps the router, where it is as fast (docs/lockstep.md) and one link serves everything."""
+    return "peer" if mode == "real-time" else "router"
 SERVICES = {  # service name -> module
     "recorder": "services.recorder",
     "platform": "services.platform_generator",
@@ -83,15 +91,22 @@ def rt_args(name: str) -> list[str]:
 
 
 def rt_router(pid: int) -> str:
-    """SCHED_FIFO for every thread of the router process (it is on every control-path hop)."""
+    """SCHED_FIFO for every thread of the router process, a notch below the loop: it carries the platform's
+    states (half a period ahead), the recorder's copies and the operator's queries, but with the loop
+    peer-linked (hil run's real-time default) not the measurement -> command exchange."""
+    return fifo_all_threads(pid, FEED_PRIORITY)
+
+
+def fifo_all_threads(pid: int, priority: int) -> str:
+    """SCHED_FIFO `priority` for every thread of process `pid`; what was done, in words."""
     done, refused = 0, ""
     for task in Path(f"/proc/{pid}/task").iterdir():
         try:
-            os.sched_setscheduler(int(task.name), os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+            os.sched_setscheduler(int(task.name), os.SCHED_FIFO, os.sched_param(priority))
             done += 1
         except OSError as exc:
             refused = str(exc)
-    return f"SCHED_FIFO {RT_PRIORITY} on {done} threads" + (f"; refused: {refused}" if refused else "")
+    return f"SCHED_FIFO {priority} on {done} threads" + (f"; refused: {refused}" if refused else "")
 
 
 def spawn(name: str, argv: list[str], inbox: queue.SimpleQueue | None = None) -> Child:
@@ -150,7 +165,7 @@ def rt_emulator(pid: int) -> str:
             os.sched_setaffinity(int(task.name), {cpu})
         except OSError as exc:
             refused = f"; CPU pinning refused: {exc}"
-    return f"{rt_router(pid)}, CPU {cpu}{refused}"
+    return f"{fifo_all_threads(pid, RT_PRIORITY)}, CPU {cpu}{refused}"
 
 
 def hardware_args(backend: str, name: str, rig: str | None, platform_rig: str | None,

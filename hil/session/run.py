@@ -55,6 +55,7 @@ from hil.session.processes import (
     STOP_TIMEOUT_S,
     Child,
     SessionFailed,
+    default_loop_link,
     free_loopback_port,
     hardware_args,
     peer_args,
@@ -98,13 +99,15 @@ class RunOutcome:
 def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", out: Path | None = None,
                 tick_timeout_s: float = 2.0, run_timeout_s: float | None = None, verbose: bool = True,
                 rt_priority: bool = False, arm: bool = True, listen: str = "tcp/127.0.0.1:0",
-                loop_link: str = "router", viewer: str | None = None, backend: str = "sim",
+                loop_link: str | None = None, viewer: str | None = None, backend: str = "sim",
                 rig: str | None = None, platform_rig: str | None = None,
                 signing_key: str | None = None, max_clock_offset_ns: int | None = None,
                 foxglove: FoxgloveServe | None = None) -> RunOutcome:
-    """Run one session as processes; loop_link: how the services are linked (see LOOP_LINKS);
+    """Run one session as processes; loop_link: how the services are linked (see LOOP_LINKS; None: the
+    mode's default_loop_link);
     backend "mavlink": the rig at `rig` (and the platform controller at `platform_rig`) over MAVLink,
     or a rig emulator started here when `rig` is None."""
+    loop_link = default_loop_link(mode) if loop_link is None else loop_link
     if loop_link not in LOOP_LINKS:
         raise ValueError(f"loop_link {loop_link!r}: expected one of {', '.join(LOOP_LINKS)}")
     if backend not in BACKENDS:

@@ -1,19 +1,45 @@
 """Real-time scheduling of a session's services: one rule for `hil run --mode real-time` and for the
 services a manifest places on other hosts (pure).
 
-The control path (plant adapter, controller, platform generator) runs SCHED_FIFO at RT_PRIORITY, the
-plant and the controller on different CPUs so that neither waits for the other's CPU; the recorder runs
-below them (it cannot delay the loop) but above ordinary jobs, so its periodic flushes hold, unpinned.
+The loop (plant adapter and controller: the measurement -> command exchange) runs SCHED_FIFO at
+RT_PRIORITY, the two on different CPUs so that each works while the other's message is in flight (one
+CPU for both measured slower here: 300 against 190 us p50 from measurement to command). What feeds the
+loop but is not on its exchange (the platform generator, whose states go out half a period ahead, and
+hil run's router, which the peer-linked loop does not cross) runs a notch below, FEED_PRIORITY, so it
+never holds a CPU the exchange wants; the recorder below that, unpinned, but above ordinary jobs so that
+its periodic flushes hold. Inside a loop process its housekeeping threads (health reports) run at
+FEED_PRIORITY too.
 """
 from __future__ import annotations
 
-RT_PRIORITY = 50  # SCHED_FIFO priority of the control-path services (and of hil run's router)
+RT_PRIORITY = 50  # SCHED_FIFO priority of the loop's services, plant adapter and controller
+FEED_PRIORITY = RT_PRIORITY - 5  # the platform generator, hil run's router, a service's housekeeping threads
 RECORDER_PRIORITY = RT_PRIORITY - 10
 AUTO_CPU = "auto"  # --cpu auto: the service picks by default_cpus() from its own host's CPUs
+HOUSEKEEPING_THREADS = frozenset({"health"})  # Python thread names that never carry the loop's work
+
+# Zenoh's async runtimes (ZENOH_RUNTIME, RON) for a service pinned to one CPU: receiving, link management
+# and accepting handed over to the application runtime, one worker for it and one for sending. Its
+# default (two receive workers, two each for the rest) only adds threads waking each other on a CPU that
+# can run one at a time (500 Hz, 15 s, three pairs beside other work: command hop p50 106-122 against
+# 124-126 us; docs/realtime.md).
+PINNED_ZENOH_RUNTIME = ("(rx: (handover: app), net: (handover: app), acc: (handover: app), "
+                        "app: (worker_threads: 1), tx: (worker_threads: 1))")
 
 
 def default_priority(service: str) -> int:
-    return RECORDER_PRIORITY if service == "recorder" else RT_PRIORITY
+    return {"recorder": RECORDER_PRIORITY, "platform": FEED_PRIORITY}.get(service, RT_PRIORITY)
+
+
+def thread_priority(priority: int, python_name: str | None) -> int:
+    """The SCHED_FIFO priority of one thread of a process running at `priority` (python_name: the thread's
+    Python name, None for threads Python did not start: Zenoh's and the libraries')."""
+    return min(priority, FEED_PRIORITY) if python_name in HOUSEKEEPING_THREADS else priority
+
+
+def zenoh_runtime(cpus: list[int]) -> str | None:
+    """ZENOH_RUNTIME for a service pinned to `cpus` (None: Zenoh's default)."""
+    return PINNED_ZENOH_RUNTIME if len(cpus) == 1 else None
 
 
 def default_cpus(service: str, allowed: set[int] | list[int]) -> list[int]:
