@@ -46,7 +46,7 @@ from hil.recording.clock_table import ClockTable, RoundResult
 from hil.recording.seq_ledger import Arrival, Gap, SeqLedger
 from hil.recording.session_file import METADATA_NAME, session_metadata
 from hil.recording.writer import McapRecorder
-from hil.review.urdf import URDF_ATTACHMENT, crane_urdf
+from hil.review.urdf import URDF_ATTACHMENT, CraneTfPairing, CraneTransforms, crane_urdf
 from hil.sim.session import resolved_config
 from hil.transport import keys
 from services._shell import Service, main_of
@@ -56,6 +56,7 @@ NAME = "recorder"
 # listens, and BLOCK keeps everything it has not read yet in the queues).
 LOCKSTEP_NICENESS = 10
 NO_HEADER = {"viz/platform", "viz/crane"}  # Foxglove schemas: no header of ours
+CRANE_TF = "viz/crane_tf"  # derived here from plant/state + platform/state (hil.review.urdf), never taken from Zenoh
 SYNC_METADATA = "hil.sync"
 STATUS_PERIOD_S = 0.5
 CLOCK_PERIOD_S = 1.0  # one measurement round per live service per second
@@ -111,7 +112,13 @@ class Recorder:
         self.meta["recorder"] = "services.recorder"
         self.mcap.add_metadata(METADATA_NAME, self.meta)
         # the crane's geometry for viewers that load a URDF (the true rig's: what the recording shows moving)
-        self.mcap.add_attachment(URDF_ATTACHMENT, crane_urdf(svc.setup.plant.rig).encode(), media_type="application/xml")
+        urdf = crane_urdf(svc.setup.plant.rig)
+        self.mcap.add_attachment(URDF_ATTACHMENT, urdf.encode(), media_type="application/xml")
+        # ... and its link frames at the viz rate, so Foxglove's URDF layer moves it in the recording too
+        self.crane = CraneTransforms(urdf)
+        self.crane_pairing = CraneTfPairing(svc.setup.control_dt_s, keys.VIZ_DECIMATION)
+        self.crane_tf_topic = keys.topic(s, CRANE_TF)
+        self.plant_state_topic, self.platform_state_topic = keys.topic(s, "plant/state"), keys.topic(s, "platform/state")
         self.headerless = {keys.topic(s, name) for name in NO_HEADER}
         self.stream_of = {}  # key -> the stream its header must name ("<service>/<stream>"), filled as keys come
         self.prefix_len = len(keys.session_prefix(s)) + 1
@@ -162,6 +169,8 @@ class Recorder:
             self.received += 1
             if not self.channel_for(key):
                 self.svc.count("drops")
+                return
+            if key == self.crane_tf_topic:  # written here from the plant's truth, never a copy from the network
                 return
             if key in self.headerless:
                 try:
@@ -234,6 +243,21 @@ class Recorder:
             entry[0] += 1
             if seq > entry[1]:
                 entry[1] = seq
+        if key == self.plant_state_topic or key == self.platform_state_topic:
+            try:
+                self._write_crane_tf(self.crane_pairing.plant(header_of(payload).t, payload, receive_ns,
+                                                              max(0, publish_ns - offset_ns))
+                                     if key == self.plant_state_topic else self.crane_pairing.platform(payload))
+            except Exception:  # a body that does not decode is in the file as it came; it only draws no frame
+                self.svc.count("rejected_inputs")
+
+    def _write_crane_tf(self, completed) -> None:
+        """Under self.lock: viz/crane_tf of each completed plant/state, with that record's times and seq (log
+        time stamps the frames: Foxglove looks the URDF's links up at playback time)."""
+        for pending, deck_rad in completed:
+            self.mcap.write_trusted(self.channel_ids[self.crane_tf_topic],
+                                    self.crane.payload(pending.log_time_ns, pending.q, deck_rad),
+                                    pending.log_time_ns, pending.publish_time_ns, pending.seq)
 
     def _release(self, boot: str, offset_ns: int) -> None:
         _, frames = self.pending.pop(boot, (0.0, []))
@@ -336,6 +360,7 @@ class Recorder:
             for boot in list(self.pending):
                 self.uncorrected[boot] = self.uncorrected.get(boot, 0) + len(self.pending[boot][1])
                 self._release(boot, 0)
+            self._write_crane_tf(self.crane_pairing.drain())
             final_gaps = self.ledger.gaps()
             now_ns = time.time_ns()
             for gap in final_gaps:  # the session is over: straight into the file, not over Zenoh

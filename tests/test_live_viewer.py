@@ -107,3 +107,13 @@ def test_run_parser_takes_a_viewer_sink():
     assert parser.parse_args(["run", "paper-c", "--viewer", "x.rrd"]).viewer == "x.rrd"
     assert parser.parse_args(["run", "paper-c", "--viewer"]).viewer == ""
     assert parser.parse_args(["run", "paper-c"]).viewer is None
+
+
+def test_a_lockstep_recording_carries_the_urdfs_frames_of_the_plants_truth(live_run):
+    """`hil run`'s recorder writes viz/crane_tf (foxglove.FrameTransforms) off the loop: one per decimated
+    plant/state, at its MCAP sequence and log time, equal to the URDF's kinematics of the recorded truth."""
+    from crane_tf_check import check_crane_tf
+
+    _, mcap, outcome = live_run
+    assert outcome.exit_codes.get("recorder") == 0, outcome.failures
+    assert check_crane_tf(mcap) == 40  # 2 s at 200 Hz, every 10th period

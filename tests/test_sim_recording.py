@@ -89,3 +89,28 @@ def test_transport_delay_option_changes_the_response_but_not_the_setup():
     delayed = simulate(load_scenario("paper-c", ["duration_s=12.0", "transport.delay_s=0.004"]), None).metrics
     assert delayed["C_tool_vertical_rms_m"] != base["C_tool_vertical_rms_m"]
     assert delayed["C_efficiency"] > 0.9  # a 4 ms delay degrades but does not break compensation
+
+
+def test_a_sim_recording_carries_the_urdf_and_its_frames_on_a_pitching_deck(tmp_path):
+    """`hil sim` attaches the crane's URDF as `hil run` does and writes viz/crane_tf: the URDF's frames of the
+    recorded truth (the deck pitches, so the swing joint's conversion from the absolute q4 is exercised)."""
+    from crane_tf_check import check_crane_tf
+
+    from hil.review.urdf import URDF_ATTACHMENT, crane_urdf
+    from hil.scenario.build import build
+
+    loaded = load_scenario("paper-c", ["duration_s=0.5", "platform.profile='spec'",
+                                       "platform.spec={kind='sine', amplitude_m=0.05, frequency_hz=0.5, ramp_s=0.5, "
+                                       "tilt={frequency_hz=0.5, pitch_amplitude_rad=0.03}}",
+                                       "plant.rig.geometry.link2_length_m=0.63"])
+    path = tmp_path / "tilt.mcap"
+    simulate(loaded, path)
+    with open(path, "rb") as f:
+        attachments = {a.name: a for a in make_reader(f).iter_attachments()}
+    assert attachments[URDF_ATTACHMENT].media_type == "application/xml"
+    assert attachments[URDF_ATTACHMENT].data.decode() == crane_urdf(build(loaded).plant.rig)  # the true rig's
+    assert check_crane_tf(path) == 10  # 0.5 s: periods 0, 10, ..., 90
+    with open(path, "rb") as f:
+        pitches = [abs(d.orientation_rpy[1]) for _, _, _, d in make_reader(f, decoder_factories=[DecoderFactory()])
+                   .iter_decoded_messages(topics=["hil/local/platform/state"])]
+    assert max(pitches) > 0.005  # the deck did turn

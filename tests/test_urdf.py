@@ -146,3 +146,61 @@ def test_a_recordings_config_gives_the_same_urdf_as_its_rig():
     config = json.loads(json.dumps(resolved_config(setup)))  # as the MCAP metadata holds it
     assert crane_urdf_of_config(config["plant_truth"]["rig"]) == crane_urdf(setup.plant.rig)
     assert crane_urdf_of_config(config["rig"]) == URDF
+
+
+@settings(max_examples=40, deadline=None)
+@given(q=st.tuples(st.floats(_G.q_min[0], _G.q_max[0]), st.floats(_G.q_min[1], _G.q_max[1]),
+                   st.floats(_G.q_min[2], _G.q_max[2]), st.floats(-1.2, 1.2)), phi=st.floats(-0.1, 0.1))
+def test_the_scene_on_viz_crane_draws_the_urdfs_joints(q, phi):
+    """viz/crane's hand-built line strip (joint 1, joint 2, tool point, payload) lies on the URDF's joints:
+    joint 1 at r0 = geometry.base_offset_m from the platform's centre, the rope turned by the deck."""
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    from hil.messages.codec import crane_geometry, crane_scene
+
+    assert r0[0] != 0.0 or r0[1] != 0.0  # the reference rig's joint 1 is off the centre: the check has teeth
+    scene = SceneUpdate.FromString(crane_scene(0, q, *crane_geometry(RIG), deck_angle_rad=phi))
+    entity = scene.entities[0]
+    assert entity.frame_id == "platform"
+    drawn = np.array([[p.x, p.y, p.z] for p in entity.lines[0].points])
+    poses = link_poses(URDF, dict(zip(JOINTS, joint_positions(q, phi))))
+    urdf = np.array([poses[link][:3, 3] for link in ("link1", "link2", "pendulum", "payload")])
+    assert np.allclose(urdf[0], [r0[0], 0.0, r0[1]], atol=0)  # joint 1's origin, exactly r0
+    assert np.allclose(drawn, urdf, atol=1e-12)
+    sphere = entity.spheres[0].pose.position
+    assert np.allclose([sphere.x, sphere.y, sphere.z], urdf[3], atol=1e-12)
+
+
+def test_the_recorders_pairing_gives_each_plant_state_its_periods_pitch():
+    """CraneTfPairing (the recorder's): a plant/state waits for its period's platform/state whatever the arrival
+    order, takes the newest earlier pitch when its own never came (as the plant holds it), and only every
+    10th period makes frames."""
+    from hil.messages import PlantState, PlatformState
+    from hil.review.urdf import CraneTfPairing
+
+    dt = 0.005
+
+    def platform(k: int, pitch: float) -> bytes:
+        msg = PlatformState(orientation_rpy=[0.0, pitch, 0.0])
+        msg.header.t = k * dt
+        return msg.SerializeToString()
+
+    def plant(k: int) -> tuple[float, bytes, int, int]:
+        msg = PlantState(q=[0.1 * k, 0.0, 0.0, 0.0])
+        msg.header.t, msg.header.seq = k * dt, k
+        return k * dt, msg.SerializeToString(), 1000 + k, 2000 + k
+
+    pairing = CraneTfPairing(dt, 10)
+    assert pairing.plant(*plant(3)) == []  # not a decimated period
+    assert pairing.plant(*plant(10)) == []  # its platform/state is still to come: it waits
+    assert pairing.platform(platform(9, 0.5)) == []  # an earlier one does not complete it
+    [(done, phi)] = pairing.platform(platform(10, 0.2))
+    assert (done.seq, done.q[0], done.log_time_ns, done.publish_time_ns, phi) == (10, 1.0, 1010, 2010, -0.2)
+    [(done, phi)] = pairing.plant(*plant(10 + 10)) or pairing.platform(platform(20, 0.3))
+    assert (done.seq, phi) == (20, -0.3)
+    assert pairing.platform(platform(21, 0.4)) == []
+    [(done, phi)] = pairing.plant(*plant(30)) or pairing.platform(platform(31, 0.6))  # 30 never came: 21's held
+    assert (done.seq, phi) == (30, -0.4)
+    assert pairing.plant(*plant(40)) == []
+    [(done, phi)] = pairing.drain()
+    assert (done.seq, phi) == (40, -0.6)

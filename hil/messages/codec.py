@@ -145,13 +145,33 @@ def platform_transform(t_ns: int, pose) -> bytes:
     return msg.SerializeToString()
 
 
-def crane_scene(t_ns: int, q: tuple[float, ...], l1_m: float, l2_m: float, lc_m: float) -> bytes:
-    """foxglove.SceneUpdate: links and payload as line strips in the platform frame (x1 -> x, x2 -> z)."""
+def crane_geometry(rig) -> tuple[float, float, float, tuple[float, float]]:
+    """What `crane_scene` draws a `hil.plant.params.Rig` with: L1, L2, Lc and joint 1's offset r0 on the deck."""
+    g = rig.geometry
+    return g.link1_length_m, g.link2_length_m, rig.payload.com_distance_m, tuple(g.base_offset_m)
+
+
+def crane_points(q: tuple[float, ...], l1_m: float, l2_m: float, lc_m: float, r0_m: tuple[float, float] = (0.0, 0.0),
+                 deck_angle_rad: float = 0.0) -> tuple[tuple[float, float], ...]:
+    """Joint 1, joint 2, the tool point and the payload centre in the platform frame's x-z plane (x1 -> x, x2 -> z):
+    joint 1 at r0 from the platform's centre (docs/conventions.md); q4 is from the gravity vertical, so the rope
+    hangs turned by -phi on the deck (phi = -pitch)."""
     q1, q2, q3, q4 = q
-    j2 = (l1_m * math.cos(q1), l1_m * math.sin(q1))
+    j1 = (r0_m[0], r0_m[1])
+    j2 = (j1[0] + l1_m * math.cos(q1), j1[1] + l1_m * math.sin(q1))
     reach = l2_m + q3
     tool = (j2[0] + reach * math.cos(q1 - q2), j2[1] + reach * math.sin(q1 - q2))
-    payload = (tool[0] + lc_m * math.sin(q4), tool[1] - lc_m * math.cos(q4))
+    rope = q4 - deck_angle_rad
+    payload = (tool[0] + lc_m * math.sin(rope), tool[1] - lc_m * math.cos(rope))
+    return j1, j2, tool, payload
+
+
+def crane_scene(t_ns: int, q: tuple[float, ...], l1_m: float, l2_m: float, lc_m: float,
+                r0_m: tuple[float, float] = (0.0, 0.0), deck_angle_rad: float = 0.0) -> bytes:
+    """foxglove.SceneUpdate: links and payload as line strips in the platform frame (x1 -> x, x2 -> z), the
+    points of `crane_points` (the URDF's joints, hil.review.urdf)."""
+    points = crane_points(q, l1_m, l2_m, lc_m, r0_m, deck_angle_rad)
+    payload = points[-1]
     scene = SceneUpdate()
     entity = scene.entities.add()
     _stamp(entity, t_ns)
@@ -164,7 +184,7 @@ def crane_scene(t_ns: int, q: tuple[float, ...], l1_m: float, l2_m: float, lc_m:
     strip.scale_invariant = False
     strip.pose.orientation.w = 1.0
     strip.color.r, strip.color.g, strip.color.b, strip.color.a = 0.95, 0.6, 0.1, 1.0
-    for x, z in ((0.0, 0.0), j2, tool, payload):
+    for x, z in points:
         pt = strip.points.add()
         pt.x, pt.z = x, z
     sphere = entity.spheres.add()

@@ -76,6 +76,8 @@ def bridged_channels(session: str) -> list[BridgedChannel]:
     for spec in keys.STREAMS:
         if spec.kind != "publish" or not spec.recorded or spec.service.startswith("@"):
             continue
+        if spec.name == CRANE_TF_TOPIC:  # derived here from the taps (below), as the recorder derives it
+            continue
         if spec.control and spec.name not in tapped:  # a control stream reaches a viewer only through its tap
             continue
         cls = keys.message_class(spec)
@@ -97,9 +99,9 @@ class Derivations:
     last pitch, which the crane's frames need (q4 is absolute, the URDF's swing joint is not)."""
 
     def __init__(self, urdf: str) -> None:
-        from hil.review.urdf import UrdfFrames
+        from hil.review.urdf import CraneTransforms
 
-        self.frames = UrdfFrames(urdf)
+        self.crane = CraneTransforms(urdf)
         self.deck_angle_rad = 0.0  # phi = -pitch (docs/conventions.md), from the last platform/state
         self._platform_suffix = "/platform/state"
 
@@ -115,24 +117,14 @@ class Derivations:
         raise ValueError(f"unknown derived channel kind {derive!r}")
 
     def _crane_frames(self, zenoh_key: str, payload: bytes) -> bytes | None:
-        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
-
         from hil.messages import PlantState, PlatformState
-        from hil.review.urdf import JOINTS, joint_positions
 
         if zenoh_key.endswith(self._platform_suffix):
             rpy = PlatformState.FromString(payload).orientation_rpy
             self.deck_angle_rad = -rpy[1] if len(rpy) == 3 else 0.0
             return None
         state = PlantState.FromString(payload)
-        values = dict(zip(JOINTS, joint_positions(tuple(state.q), self.deck_angle_rad)))
-        out = FrameTransforms()
-        for frame in self.frames.frames(values):
-            tf = out.transforms.add(parent_frame_id=frame.parent, child_frame_id=frame.child)
-            tf.timestamp.FromNanoseconds(state.header.publish_time_ns)
-            tf.translation.x, tf.translation.y, tf.translation.z = frame.translation_m
-            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = frame.rotation_xyzw
-        return out.SerializeToString()
+        return self.crane.payload(state.header.publish_time_ns, tuple(state.q), self.deck_angle_rad)
 
 
 @dataclass

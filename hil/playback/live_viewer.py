@@ -102,7 +102,7 @@ class LiveLogger:
         self.rec = rec
         self.prefix = f"{keys.session_prefix(session)}/"
         self.tap_chunk, self.tap_every = f"{keys.VIZ_TAP_CHUNK}/", keys.VIZ_DECIMATION
-        self.geometry_m = geometry_m  # L1, L2, Lc
+        self.geometry_m = geometry_m  # L1, L2, Lc[, r0]
         self.min_dt_s = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.strict = strict
         self.types = stream_types()
@@ -255,14 +255,15 @@ def viewed_key_exprs(session: str) -> list[str]:
     return [f"{keys.viz_tap_prefix(session)}/**", keys.events_key(session), f"{prefix}/*/health"]
 
 
-def rig_geometry(scenario: str, overrides: list[str]) -> tuple[float, float, float]:
-    """L1, L2, Lc (m) of the scenario's rig, for drawing the crane."""
+def rig_geometry(scenario: str, overrides: list[str]) -> tuple:
+    """L1, L2, Lc (m) and joint 1's offset r0 of the scenario's rig, for drawing the crane (the deck's pitch is
+    not applied to the rope in this live drawing)."""
     from hil.plant.params import REFERENCE_RIG_FILE, load_rig
     from hil.scenario.schema import load_scenario
 
     loaded = load_scenario(scenario, overrides)
     rig = load_rig(loaded.scenario.rig_file or REFERENCE_RIG_FILE, loaded.rig_patch, patch_source=loaded.source)
-    return rig.geometry.link1_length_m, rig.geometry.link2_length_m, rig.payload.com_distance_m
+    return rig.geometry.link1_length_m, rig.geometry.link2_length_m, rig.payload.com_distance_m, tuple(rig.geometry.base_offset_m)
 
 
 def run_viewer(session: str, endpoints, sink: str | None, geometry_m: tuple[float, float, float], *,

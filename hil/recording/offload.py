@@ -45,6 +45,9 @@ def _child(conn, parent_end, path: str, flush_interval_s: float) -> None:
                 channel_ids.append(rec.add_channel(topic, message_class_by_name(type_name)))
             elif kind == "metadata":
                 rec.add_metadata(*body)
+            elif kind == "attachment":
+                name, data, media_type = body
+                rec.add_attachment(name, data, media_type=media_type)
             elif kind == "close":
                 break
         stats = rec.close()
@@ -54,7 +57,7 @@ def _child(conn, parent_end, path: str, flush_interval_s: float) -> None:
 
 
 class RecorderProcess:
-    """McapRecorder's write/add_channel/add_metadata/close, with the writing in a child process."""
+    """McapRecorder's write/add_channel/add_metadata/add_attachment/close, with the writing in a child process."""
 
     def __init__(self, path: Path | str, flush_interval_s: float = 0.1):
         ctx = mp.get_context("fork")  # the child needs nothing but what is already imported
@@ -74,6 +77,9 @@ class RecorderProcess:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._conn.send(("metadata", (name, data)))
+
+    def add_attachment(self, name: str, data: bytes, *, media_type: str = "application/octet-stream") -> None:
+        self._conn.send(("attachment", (name, data, media_type)))
 
     def write(self, topic: str, payload: bytes, log_time_ns: int, publish_time_ns: int, sequence: int = 0) -> None:
         self._parts.append(self._pack(self._index[topic], len(payload), log_time_ns, publish_time_ns,

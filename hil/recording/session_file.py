@@ -24,6 +24,7 @@ METADATA_NAME = "hil.session"
 # (their types, rates and decimation from the stream registry, hil.transport.keys.STREAMS).
 PERIOD_STREAMS = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status",
                   "events", "viz/platform", "viz/crane")
+CRANE_TF = "viz/crane_tf"  # the URDF's link frames, written when the sink has the crane's URDF
 
 
 def git_revision() -> str:
@@ -56,22 +57,26 @@ _STREAM_FIELDS = {name: codec.stream_field(name) for name in ("platform/state", 
                                                                 "controller/command", "controller/status")}
 
 class McapSink:
-    """Writes every control period of an in-process session as the distributed services would."""
+    """Writes every control period of an in-process session as the distributed services would (with ``crane``,
+    a hil.review.urdf.CraneTransforms: the URDF attached and its link frames on viz/crane_tf, as the recorder)."""
 
-    def __init__(self, path: Path | str, session: str, config: dict, swing_damping: str, geometry: tuple[float, float, float],
-                 mode: str = "sim", epoch_ns: int | None = None, offload: bool = True):
+    def __init__(self, path: Path | str, session: str, config: dict, swing_damping: str, geometry: tuple,
+                 mode: str = "sim", epoch_ns: int | None = None, offload: bool = True, crane=None):
         self.path = Path(path)
         self.session = session
         self.swing_damping = swing_damping
-        self.geometry = geometry  # L1, L2, Lc for the 3-D drawing
+        self.geometry = geometry  # codec.crane_scene's L1, L2, Lc, base offset r0 for the 3-D drawing
+        self.crane = crane
         self.boot = uuid.uuid4().hex[:12]
         self.epoch_ns = time.time_ns() if epoch_ns is None else epoch_ns
         # In-process sessions hand the MCAP work to a child process (another core).
         self.recorder = RecorderProcess(self.path) if offload else McapRecorder(self.path, validate_payloads=False)
-        self.topics = {name: keys.topic(session, name) for name in PERIOD_STREAMS}
+        self.topics = {name: keys.topic(session, name) for name in PERIOD_STREAMS + ((CRANE_TF,) if crane else ())}
         for name, tp in self.topics.items():
             self.recorder.add_channel(tp, keys.message_class(keys.by_name(name)))
         self.recorder.add_metadata(METADATA_NAME, session_metadata(config, mode))
+        if crane is not None:
+            self.recorder.add_attachment(crane.attachment_name, crane.urdf.encode(), media_type="application/xml")
         self._next_event_seq = 0  # events/ seq: after the ones written with an explicit seq
         self._throttles: dict[str, EventThrottle] = {}  # per source, as each service throttles its own
 
@@ -96,7 +101,10 @@ class McapSink:
           t_ns, t_ns, p.k)
         if p.k % keys.VIZ_DECIMATION == 0:
             w(tp["viz/platform"], codec.platform_transform(t_ns, plat.pose), t_ns, t_ns)
-            w(tp["viz/crane"], codec.crane_scene(t_ns, p.truth.q, *self.geometry), t_ns, t_ns)
+            deck_rad = -plat.pose.pitch_rad  # phi, as the plant turned its deck (docs/conventions.md)
+            w(tp["viz/crane"], codec.crane_scene(t_ns, p.truth.q, *self.geometry, deck_angle_rad=deck_rad), t_ns, t_ns)
+            if self.crane is not None:
+                w(tp[CRANE_TF], self.crane.payload(t_ns, p.truth.q, deck_rad), t_ns, t_ns, p.k)
         for ev in p.events:  # the adapter's events of the period, as the service sends them
             self.event(p.t_s, self._next_event_seq, "plant", ev.kind, ev.detail)
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from hil.transport import keys
 
-CRANE_TF_TOPIC = "viz/crane_tf"  # hil.playback.foxglove_bridge's (the URDF's link frames)
+CRANE_TF_TOPIC = "viz/crane_tf"  # the URDF's link frames: in recordings (recorder, hil sim) and from the live bridge
 URDF_URI = "package://heave_hil/crane.urdf"  # the bridge serves the crane's URDF under this asset URI
 
 DEFAULT_SESSION = "local"
@@ -51,11 +51,12 @@ def build_layout(session: str = DEFAULT_SESSION, *, live: bool = False) -> dict:
     """The layout as a dict (JSON-ready) for recordings of ``session``; ``live``: for a session served by
     `hil view --foxglove` (plots follow the last 30 s, the Log panel shows the bridge's viz/log)."""
     crane, platform = keys.topic(session, "viz/crane"), keys.topic(session, "viz/platform")
+    crane_tf = keys.topic(session, CRANE_TF_TOPIC)
     state, status = keys.topic(session, "plant/state"), keys.topic(session, "controller/status")
     command = keys.topic(session, "controller/command")
     config = {
         "3D!rig": {
-            "foxglovePanelTitle": "rig (platform transform + crane SceneUpdate)",
+            "foxglovePanelTitle": "rig (platform transform, crane SceneUpdate and its URDF at viz/crane_tf)",
             "followTf": "world",
             "followMode": "follow-pose",
             "cameraState": {"perspective": True, "distance": 4.0, "phi": 75.0, "thetaOffset": 0.0,
@@ -63,10 +64,15 @@ def build_layout(session: str = DEFAULT_SESSION, *, live: bool = False) -> dict:
                             "targetOrientation": [0.0, 0.0, 0.0, 1.0], "fovy": 45.0, "near": 0.01, "far": 500.0},
             "scene": {"enableStats": False, "transforms": {"showLabel": True, "axisScale": 0.5}},
             "transforms": {"frame:world": {"visible": True}, "frame:platform": {"visible": True}},
-            "topics": {crane: {"visible": True}, platform: {"visible": True}},
+            "topics": {crane: {"visible": True}, platform: {"visible": True}, crane_tf: {"visible": True}},
             "layers": {"grid": {"layerId": "foxglove.Grid", "visible": True, "frameId": "world", "size": 4,
                                 "divisions": 8, "lineWidth": 1, "color": "#248eff80",
-                                "position": [0, 0, 0], "rotation": [0, 0, 0], "order": 1}},
+                                "position": [0, 0, 0], "rotation": [0, 0, 0], "order": 1},
+                       # the crane's URDF (the bridge serves it; for a file opened alone, point the layer at
+                       # deploy/foxglove/heave-hil-crane.urdf), its links at the frames of viz/crane_tf
+                       "crane-urdf": {"layerId": "foxglove.Urdf", "instanceId": "crane-urdf", "label": "crane (URDF)",
+                                      "visible": True, "sourceType": "url", "url": URDF_URI, "framePrefix": "",
+                                      "displayMode": "visual", "order": 2}},
             "publish": {"type": "point", "poseTopic": "/move_base_simple/goal", "pointTopic": "/clicked_point",
                         "poseEstimateTopic": "/initialpose", "poseEstimateXDeviation": 0.5,
                         "poseEstimateYDeviation": 0.5, "poseEstimateThetaDeviation": 0.26},
@@ -109,11 +115,7 @@ def build_layout(session: str = DEFAULT_SESSION, *, live: bool = False) -> dict:
         # the SceneUpdate's line drawing stays available, hidden
         rig = config["3D!rig"]
         rig["foxglovePanelTitle"] = "rig (platform transform + the crane's URDF at viz/crane_tf)"
-        rig["topics"] = {crane: {"visible": False}, platform: {"visible": True},
-                         f"{keys.session_prefix(session)}/{CRANE_TF_TOPIC}": {"visible": True}}
-        rig["layers"]["crane-urdf"] = {"layerId": "foxglove.Urdf", "instanceId": "crane-urdf", "label": "crane (URDF)",
-                                       "visible": True, "sourceType": "url", "url": URDF_URI, "framePrefix": "",
-                                       "displayMode": "visual", "order": 2}
+        rig["topics"][crane] = {"visible": False}
     layout = _split(
         "row",
         _split("column", "3D!rig", _split("row", "Table!events", "RosOut!log", 60), 65),

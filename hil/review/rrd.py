@@ -11,7 +11,7 @@ Entities:
     world                                ViewCoordinates, Z up (x1 -> x, x2 -> z)
     world/platform                       Transform3D from platform/state (position, roll/pitch/yaw)
     world/platform/deck                  Boxes3D (static), the platform top
-    world/platform/crane                 LineStrips3D: base -> joint 2 -> tool point -> payload
+    world/platform/crane                 LineStrips3D: joint 1 -> joint 2 -> tool point -> payload
     world/platform/crane/payload         Points3D: the payload centre C
     world/heave_hil_crane/...            the crane's URDF (hil.review.urdf, the true rig's), loaded by rerun's
                                          URDF support; its root frame "platform" is world/platform's, and
@@ -79,15 +79,18 @@ def scalar_fields(session: ReviewSession) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def crane_points(q: np.ndarray, l1_m: float, l2_m: float, lc_m: float) -> np.ndarray:
-    """(n, 4, 3) points base, joint 2, tool point, payload centre in the platform frame
-    (x1 -> x, x2 -> z), the same geometry as :func:`hil.messages.codec.crane_scene`."""
+def crane_points(q: np.ndarray, l1_m: float, l2_m: float, lc_m: float, r0_m=(0.0, 0.0),
+                 deck_angle_rad: np.ndarray | float = 0.0) -> np.ndarray:
+    """(n, 4, 3) points joint 1, joint 2, tool point, payload centre in the platform frame (x1 -> x, x2 -> z),
+    :func:`hil.messages.codec.crane_points` for n samples (joint 1 at r0; the rope turned by -phi on the deck)."""
     q1, q2, q3, q4 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    j2 = np.stack([l1_m * np.cos(q1), l1_m * np.sin(q1)], axis=1)
+    j1 = np.broadcast_to(np.asarray(r0_m, dtype=np.float64), (len(q), 2))
+    j2 = j1 + np.stack([l1_m * np.cos(q1), l1_m * np.sin(q1)], axis=1)
     reach = l2_m + q3
     tool = j2 + np.stack([reach * np.cos(q1 - q2), reach * np.sin(q1 - q2)], axis=1)
-    payload = tool + np.stack([lc_m * np.sin(q4), -lc_m * np.cos(q4)], axis=1)
-    planar = np.stack([np.zeros_like(j2), j2, tool, payload], axis=1)  # (n, 4, 2)
+    rope = q4 - deck_angle_rad
+    payload = tool + np.stack([lc_m * np.sin(rope), -lc_m * np.cos(rope)], axis=1)
+    planar = np.stack([j1, j2, tool, payload], axis=1)  # (n, 4, 2)
     return np.stack([planar[..., 0], np.zeros(planar.shape[:2]), planar[..., 1]], axis=2)
 
 
@@ -171,10 +174,26 @@ def write_rrd(session: ReviewSession, path: Path, *, progress: bool = True) -> P
     return path
 
 
+def _true_rig(session: ReviewSession) -> dict:
+    """The rig the plant's truth moves (the recording's [plant.rig] when it differs from the controller's)."""
+    return session.config.get("plant_truth", {}).get("rig") or session.config["rig"]
+
+
+def _deck_angle(session: ReviewSession, t: np.ndarray) -> np.ndarray:
+    """phi = -pitch (docs/conventions.md) at times ``t``, from platform/state (level without one)."""
+    platform_topic = f"{keys.session_prefix(session.session_name)}/platform/state"
+    if platform_topic in session.recording.topics:
+        ps = session.streams.raw(platform_topic)
+        rpy = np.asarray(ps["orientation_rpy"]) if len(ps) else np.zeros((0, 3))
+        if rpy.ndim == 2 and rpy.shape[1] == 3 and len(rpy):
+            return -np.interp(t, np.asarray(ps["header.t"]), rpy[:, 1])
+    return np.zeros(len(t))
+
+
 def _write_world(rr, rec, session: ReviewSession) -> None:
-    geometry = session.config["rig"]["geometry"]
-    l1, l2 = geometry["link1_length_m"], geometry["link2_length_m"]
-    lc = session.config["rig"]["payload"]["com_distance_m"]
+    rig = _true_rig(session)
+    l1, l2 = rig["geometry"]["link1_length_m"], rig["geometry"]["link2_length_m"]
+    lc, r0 = rig["payload"]["com_distance_m"], tuple(rig["geometry"]["base_offset_m"])
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/platform/deck", rr.Boxes3D(centers=[[0.5, 0.0, -0.03]], half_sizes=[[0.9, 0.6, 0.03]],
                                              colors=[[120, 130, 140]], fill_mode="solid"), static=True)
@@ -193,7 +212,7 @@ def _write_world(rr, rec, session: ReviewSession) -> None:
     if len(series.t_s):
         step = _decimation(series.t_s)
         t = series.t_s[::step]
-        points = crane_points(series.q[::step], l1, l2, lc)
+        points = crane_points(series.q[::step], l1, l2, lc, r0, _deck_angle(session, t))
         index = [rr.TimeColumn(TIMELINE, duration=t)]
         rec.log("world/platform/crane", rr.LineStrips3D.from_fields(colors=[[242, 153, 26]], radii=[0.02]),
                 static=True)
@@ -216,8 +235,7 @@ def _write_crane_urdf(rr, rec, session: ReviewSession) -> None:
     series = session.series
     if not len(series.t_s):
         return
-    config = session.config
-    urdf = crane_urdf_of_config(config.get("plant_truth", {}).get("rig") or config["rig"])
+    urdf = crane_urdf_of_config(_true_rig(session))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "crane.urdf"
         path.write_text(urdf, encoding="utf-8")
@@ -228,14 +246,7 @@ def _write_crane_urdf(rr, rec, session: ReviewSession) -> None:
             static=True)
     step = _decimation(series.t_s)
     t, q = series.t_s[::step], series.q[::step]
-    deck_angle = np.zeros(len(t))
-    platform_topic = f"{keys.session_prefix(session.session_name)}/platform/state"
-    if platform_topic in session.recording.topics:
-        ps = session.streams.raw(platform_topic)
-        rpy = np.asarray(ps["orientation_rpy"]) if len(ps) else np.zeros((0, 3))
-        if rpy.ndim == 2 and rpy.shape[1] == 3 and len(rpy):
-            deck_angle = -np.interp(t, np.asarray(ps["header.t"]), rpy[:, 1])  # phi = -pitch (docs/conventions.md)
-    values = dict(zip(JOINTS, joint_positions((q[:, 0], q[:, 1], q[:, 2], q[:, 3]), deck_angle)))
+    values = dict(zip(JOINTS, joint_positions((q[:, 0], q[:, 1], q[:, 2], q[:, 3]), _deck_angle(session, t))))
     index = [rr.TimeColumn(TIMELINE, duration=t)]
     for name in JOINTS:
         columns = tree.get_joint_by_name(name).compute_transform_columns(np.asarray(values[name]), clamp=False)

@@ -16,6 +16,10 @@ an angle measured from x toward z turns about -y. Links and joints:
 
 q4 is the payload's absolute angle from the gravity vertical (not from the boom), so the URDF's
 ``payload_swing`` is `swing_joint_rad`: q4 - pi/2 - phi - (q1 - q2), with phi = -pitch the deck's turn.
+
+`CraneTransforms` turns a plant state into the link frames a viewer moves the URDF by (foxglove.FrameTransforms,
+what robot_state_publisher would send): the live bridge, `hil run`'s recorder and `hil sim`'s recording all
+write ``viz/crane_tf`` with it; `CraneTfPairing` gives each decimated plant/state the deck pitch of its period.
 """
 from __future__ import annotations
 
@@ -143,6 +147,104 @@ class UrdfFrames:
                 s = math.sin(value / 2)
                 rotation = (axis[0] * s, axis[1] * s, axis[2] * s, math.cos(value / 2))
             out.append(JointFrame(parent, child, translation, rotation))
+        return out
+
+
+class CraneTransforms:
+    """A URDF's link frames for a plant state, encoded as foxglove.FrameTransforms (one transform per joint)."""
+
+    attachment_name = URDF_ATTACHMENT  # a recording carries the URDF under this name
+
+    def __init__(self, urdf: str) -> None:
+        self.urdf = urdf
+        self.frames = UrdfFrames(urdf)
+
+    def joint_frames(self, q: tuple[float, float, float, float], deck_angle_rad: float) -> list[JointFrame]:
+        return self.frames.frames(dict(zip(JOINTS, joint_positions(tuple(q), deck_angle_rad))))
+
+    def payload(self, stamp_ns: int, q: tuple[float, float, float, float], deck_angle_rad: float) -> bytes:
+        """The FrameTransforms message of plant state ``q`` on a deck turned by ``deck_angle_rad`` (phi = -pitch),
+        every transform stamped ``stamp_ns`` (a viewer looks the links up at that time)."""
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+        out = FrameTransforms()
+        seconds, nanos = divmod(int(stamp_ns), 1_000_000_000)
+        for frame in self.joint_frames(q, deck_angle_rad):
+            tf = out.transforms.add(parent_frame_id=frame.parent, child_frame_id=frame.child)
+            tf.timestamp.seconds, tf.timestamp.nanos = seconds, nanos
+            tf.translation.x, tf.translation.y, tf.translation.z = frame.translation_m
+            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = frame.rotation_xyzw
+        return out.SerializeToString()
+
+
+@dataclass(frozen=True)
+class PendingTf:
+    """A decimated plant/state waiting for its period's deck pitch, with the times its record has."""
+
+    period: int
+    q: tuple[float, float, float, float]
+    log_time_ns: int
+    publish_time_ns: int
+    seq: int
+
+
+class CraneTfPairing:
+    """Pairs each decimated plant/state with the platform/state of its period (the pitch the plant turned its
+    deck by: both carry header.t of that period), whichever arrives first. A period whose platform/state never
+    came takes the newest earlier one, as the plant holds the last platform/state. Pure: payloads in, each
+    completed `PendingTf` with its deck angle phi = -pitch out."""
+
+    HISTORY = 64  # platform periods kept (a plant/state comes within a few periods of its platform/state)
+
+    def __init__(self, dt_s: float, every: int) -> None:
+        self.dt_s, self.every = dt_s, every
+        self.deck_rad: dict[int, float] = {}  # period -> phi, the last HISTORY periods seen
+        self.waiting: dict[int, PendingTf] = {}
+
+    def period(self, t_s: float) -> int:
+        return int(round(t_s / self.dt_s))
+
+    def _held(self, k: int) -> float:
+        """The deck angle the plant used in period k: its own platform/state's, else the newest earlier one's."""
+        if k in self.deck_rad:
+            return self.deck_rad[k]
+        earlier = [p for p in self.deck_rad if p < k]
+        return self.deck_rad[max(earlier)] if earlier else 0.0
+
+    def platform(self, payload: bytes) -> list[tuple[PendingTf, float]]:
+        """A platform/state arrived: the plant states it completes."""
+        from hil.messages import PlatformState
+
+        msg = PlatformState.FromString(payload)
+        k = self.period(msg.header.t)
+        rpy = msg.orientation_rpy
+        self.deck_rad[k] = -rpy[1] if len(rpy) == 3 else 0.0  # level without a pose, as the plant takes it
+        if len(self.deck_rad) > self.HISTORY:
+            del self.deck_rad[min(self.deck_rad)]
+        done = [w for w in self.waiting.values() if w.period <= k]  # later ones: theirs is still to come
+        for w in done:
+            del self.waiting[w.period]
+        return [(w, self._held(w.period)) for w in done]
+
+    def plant(self, t_s: float, payload: bytes, log_time_ns: int, publish_time_ns: int) -> list[tuple[PendingTf, float]]:
+        """A plant/state of session time ``t_s`` (its header.t) arrived; only every `every`-th period makes frames
+        (the payload is decoded for those only)."""
+        from hil.messages import PlantState
+
+        k = self.period(t_s)
+        if k % self.every:
+            return []
+        msg = PlantState.FromString(payload)
+        pending = PendingTf(k, tuple(msg.q), log_time_ns, publish_time_ns, msg.header.seq)
+        if k in self.deck_rad or any(p > k for p in self.deck_rad):  # its own, or it was skipped
+            return [(pending, self._held(k))]
+        self.waiting[k] = pending
+        return []
+
+    def drain(self) -> list[tuple[PendingTf, float]]:
+        """At the end: what still waits, at the newest earlier pitch."""
+        out = [(w, self._held(w.period)) for w in self.waiting.values()]
+        self.waiting.clear()
         return out
 
 

@@ -7,9 +7,11 @@ from pathlib import Path
 
 import crane_controller as cc
 from hil.config import to_plain
+from hil.messages.codec import crane_geometry
 from hil.recording.session_file import McapSink
 from hil.review import metrics as metrics_mod
 from hil.review.series import SeriesCollector, load_session
+from hil.review.urdf import CraneTransforms, crane_urdf
 from hil.scenario.build import SessionSetup, build
 from hil.scenario.schema import LoadedScenario
 from hil.sim import compiled as sim_compiled
@@ -61,9 +63,8 @@ def simulate(loaded: LoadedScenario, out: Path | None, progress=None, compiled: 
         result = run(setup, collector, progress)
         return SimOutcome(result, metrics_mod.compute(collector.series(), setup.scenario, period), None)
     out.parent.mkdir(parents=True, exist_ok=True)
-    r = setup.rig
     sink = McapSink(out, setup.scenario.recording.session, resolved_config(setup), setup.scenario.controller.swing_damping,
-                    (r.geometry.link1_length_m, r.geometry.link2_length_m, r.payload.com_distance_m))
+                    crane_geometry(setup.plant.rig), crane=CraneTransforms(crane_urdf(setup.plant.rig)))
     try:
         sink.event(0.0, 0, "adapter", "armed", "hil sim arms the simulated plant at t = 0")
         for i, sw in enumerate(setup.schedule.switches if setup.schedule else ()):  # as the platform generator logs them

@@ -188,6 +188,10 @@ STREAMS: tuple[StreamSpec, ...] = (
                            f"every {VIZ_DECIMATION}th period"),
     StreamSpec("viz", "crane", "foxglove.SceneUpdate", 20.0, False,
                description=f"the crane and its payload drawn in 3-D for viewers, every {VIZ_DECIMATION}th period"),
+    StreamSpec("viz", "crane_tf", "foxglove.FrameTransforms", 20.0, False,
+               description="the crane's URDF link frames (hil.review.urdf) of every decimated plant/state, at its "
+                           "period's deck pitch: derived off the loop by the recorder (and `hil sim`, the live "
+                           "Foxglove bridge), never published by a service"),
     StreamSpec("@viz/<service>", "<stream>", "as the tapped stream", 20.0, False, recorded=False,
                description=f"every {VIZ_DECIMATION}th sample of the streams with a tap (platform/state, plant/measurement, "
                            "plant/state, controller/command, controller/status), published only while a live viewer "

@@ -85,8 +85,7 @@ class MavlinkPlant:
         self.commands_since_sample = 0
         self.misses = 0
         self.viz_pub = node.publisher(node.key("crane", "viz"))
-        g = s.rig.geometry
-        self.viz_geometry = (g.link1_length_m, g.link2_length_m, s.rig.payload.com_distance_m)
+        self.viz_geometry = codec.crane_geometry(s.rig)  # the deck's pitch is not drawn here: the rig reports none
         self.tick_pub = node.publisher(node.key(TICK_STREAM[1], TICK_STREAM[0]))
         self.t0_ns: int | None = None
         self.n = int(round(s.scenario.duration_s / s.control_dt_s))

@@ -98,8 +98,7 @@ class Plant:
         self.state_pub = node.publisher(node.key("state"))
         self.tick_pub = node.publisher(node.key(TICK_STREAM[1], TICK_STREAM[0]))
         self.viz_pub = node.publisher(node.key("crane", "viz"))
-        g = s.rig.geometry
-        self.viz_geometry = (g.link1_length_m, g.link2_length_m, s.rig.payload.com_distance_m)
+        self.viz_geometry = codec.crane_geometry(s.plant.rig)  # the true rig's: the one the truth's q moves
         self.lock = threading.Lock()
         self.operator: list[safety.OperatorRequest] = []
         # Commands not in a lockstep tick's slot (real time: every one), in arrival order, for the next period.
@@ -170,12 +169,14 @@ class Plant:
     def publish_period(self, p: "DecidedPeriod") -> None:
         """plant/state k (truth at t, before the step), the crane's scene, the state machine's events."""
         plat, out = p.platform, p.out
-        truth = plant_model.truth(self.setup.plant_packed, p.state_before, plat.heave, codec.tilt_of(plat).angle_rad)
+        deck_rad = codec.tilt_of(plat).angle_rad
+        truth = plant_model.truth(self.setup.plant_packed, p.state_before, plat.heave, deck_rad)
         self.state_pub.put(codec.plant_state(self.svc.header(p.t, p.k, "plant/state"), truth, out.u_applied,
                                              (plat.heave, plat.heave_rate, plat.heave_accel),
                                              str(out.arm_state), out.load_holding_open))
         if p.k % keys.VIZ_DECIMATION == 0:
-            self.viz_pub.put(codec.crane_scene(self.epoch_ns + int(round(p.t * 1e9)), truth.q, *self.viz_geometry))
+            self.viz_pub.put(codec.crane_scene(self.epoch_ns + int(round(p.t * 1e9)), truth.q, *self.viz_geometry,
+                                               deck_angle_rad=deck_rad))
         for ev in out.events:
             self.svc.event(ev.kind, ev.detail, p.t)
 
@@ -534,7 +535,8 @@ class RealTimePlant:
                                               (plat.heave, plat.heave_rate, plat.heave_accel),
                                               str(out.arm_state), out.load_holding_open))
         if k % keys.VIZ_DECIMATION == 0:
-            plant.viz_pub.put(codec.crane_scene(self.t0_ns + int(round(t * 1e9)), truth.q, *plant.viz_geometry))
+            plant.viz_pub.put(codec.crane_scene(self.t0_ns + int(round(t * 1e9)), truth.q, *plant.viz_geometry,
+                                                deck_angle_rad=tilt.angle_rad))
         for ev in events:
             svc.event(ev.kind, ev.detail, t)
         if k > 0:
