@@ -32,6 +32,8 @@ from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
+from google.protobuf.message import DecodeError
+
 from hil.messages import EventKind
 from hil.messages.heave_hil_pb2 import (
     ClockDiagnostic,
@@ -248,8 +250,8 @@ class Recorder:
                 self._write_crane_tf(self.crane_pairing.plant(header_of(payload).t, payload, receive_ns,
                                                               max(0, publish_ns - offset_ns))
                                      if key == self.plant_state_topic else self.crane_pairing.platform(payload))
-            except Exception:  # a body that does not decode is in the file as it came; it only draws no frame
-                self.svc.count("rejected_inputs")
+            except DecodeError:  # a body that does not decode is in the file as it came; it only draws no frame
+                pass
 
     def _write_crane_tf(self, completed) -> None:
         """Under self.lock: viz/crane_tf of each completed plant/state, with that record's times and seq (log

@@ -216,9 +216,12 @@ class CraneTfPairing:
         from hil.messages import PlatformState
 
         msg = PlatformState.FromString(payload)
-        k = self.period(msg.header.t)
         rpy = msg.orientation_rpy
-        self.deck_rad[k] = -rpy[1] if len(rpy) == 3 else 0.0  # level without a pose, as the plant takes it
+        phi = -rpy[1] if len(rpy) == 3 else 0.0  # level without a pose, as the plant takes it
+        if not (math.isfinite(msg.header.t) and math.isfinite(phi)):
+            return []  # what the plant refuses (codec.platform_in) turns no deck here either
+        k = self.period(msg.header.t)
+        self.deck_rad[k] = phi
         if len(self.deck_rad) > self.HISTORY:
             del self.deck_rad[min(self.deck_rad)]
         done = [w for w in self.waiting.values() if w.period <= k]  # later ones: theirs is still to come
@@ -231,10 +234,14 @@ class CraneTfPairing:
         (the payload is decoded for those only)."""
         from hil.messages import PlantState
 
+        if not math.isfinite(t_s):
+            return []
         k = self.period(t_s)
         if k % self.every:
             return []
         msg = PlantState.FromString(payload)
+        if len(msg.q) != 4 or not all(math.isfinite(v) for v in msg.q):
+            return []  # no crane to draw
         pending = PendingTf(k, tuple(msg.q), log_time_ns, publish_time_ns, msg.header.seq)
         if k in self.deck_rad or any(p > k for p in self.deck_rad):  # its own, or it was skipped
             return [(pending, self._held(k))]
