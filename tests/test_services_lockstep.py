@@ -76,7 +76,8 @@ def test_lockstep_is_deterministic_and_equals_hil_sim(tmp_path):
     status = rec.stream("hil/local/recorder/status")
     assert len(status) >= 1 and set(status["path"]) == {str(paths[0])}
     written = np.asarray(status["messages_written"])
-    assert np.all(np.diff(written) >= 0) and np.all(np.asarray(status["messages_received"]) >= written)
+    derived = len(rec.stream("hil/local/viz/crane_tf"))  # the records the recorder makes itself (the URDF's frames)
+    assert np.all(np.diff(written) >= 0) and np.all(np.asarray(status["messages_received"]) + derived >= written)
     assert written[-1] <= sum(len(rec.stream(tp)) for tp in rec.topics)  # what the file holds, or less
     assert set(status["lost"]) == {0} and set(status["dropped"]) == {0}
 
