@@ -190,26 +190,29 @@ class PendingTf:
 
 class CraneTfPairing:
     """Pairs each decimated plant/state with the platform/state of its period (the pitch the plant turned its
-    deck by: both carry header.t of that period), whichever arrives first. A period whose platform/state never
-    came takes the newest earlier one, as the plant holds the last platform/state. Pure: payloads in, each
-    completed `PendingTf` with its deck angle phi = -pitch out."""
+    deck by: both carry header.t of that period), whichever arrives first. A period whose platform/state is not
+    in when a later one is (skipped, as the plant then holds the last one; or still to be recovered after a link
+    cut) takes the newest earlier pitch. Pure: payloads in, each completed `PendingTf` with its deck angle
+    phi = -pitch out."""
 
-    HISTORY = 64  # platform periods kept (a plant/state comes within a few periods of its platform/state)
+    HISTORY = 2000  # platform periods kept: 10 s at 200 Hz, what the publishers' caches let a recovery refill
 
     def __init__(self, dt_s: float, every: int) -> None:
         self.dt_s, self.every = dt_s, every
-        self.deck_rad: dict[int, float] = {}  # period -> phi, the last HISTORY periods seen
+        self.deck_rad: dict[int, float] = {}  # period -> phi, in arrival order (the oldest go first)
+        self.newest = -1  # the newest platform period seen
         self.waiting: dict[int, PendingTf] = {}
 
     def period(self, t_s: float) -> int:
         return int(round(t_s / self.dt_s))
 
     def _held(self, k: int) -> float:
-        """The deck angle the plant used in period k: its own platform/state's, else the newest earlier one's."""
-        if k in self.deck_rad:
-            return self.deck_rad[k]
-        earlier = [p for p in self.deck_rad if p < k]
-        return self.deck_rad[max(earlier)] if earlier else 0.0
+        """The deck angle of period k: its own platform/state's, else the newest earlier one's (level if none)."""
+        phi = self.deck_rad.get(k)
+        if phi is None:
+            earlier = [p for p in self.deck_rad if p < k]  # rare: only for a period without its platform/state
+            phi = self.deck_rad[max(earlier)] if earlier else 0.0
+        return phi
 
     def platform(self, payload: bytes) -> list[tuple[PendingTf, float]]:
         """A platform/state arrived: the plant states it completes."""
@@ -223,7 +226,10 @@ class CraneTfPairing:
         k = self.period(msg.header.t)
         self.deck_rad[k] = phi
         if len(self.deck_rad) > self.HISTORY:
-            del self.deck_rad[min(self.deck_rad)]
+            del self.deck_rad[next(iter(self.deck_rad))]
+        self.newest = max(self.newest, k)
+        if not self.waiting:
+            return []
         done = [w for w in self.waiting.values() if w.period <= k]  # later ones: theirs is still to come
         for w in done:
             del self.waiting[w.period]
@@ -243,7 +249,7 @@ class CraneTfPairing:
         if len(msg.q) != 4 or not all(math.isfinite(v) for v in msg.q):
             return []  # no crane to draw
         pending = PendingTf(k, tuple(msg.q), log_time_ns, publish_time_ns, msg.header.seq)
-        if k in self.deck_rad or any(p > k for p in self.deck_rad):  # its own, or it was skipped
+        if k <= self.newest:  # its own platform/state is in, or a later one is
             return [(pending, self._held(k))]
         self.waiting[k] = pending
         return []
