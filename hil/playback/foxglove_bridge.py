@@ -13,7 +13,8 @@ Zenoh, schemas the FileDescriptorSets the recorder writes into the MCAP):
 * the 3-D scene ``viz/platform`` (foxglove.FrameTransform) and ``viz/crane`` (foxglove.SceneUpdate) as the
   services publish them, and the crane's URDF (hil.review.urdf, of the scenario's true rig) served as the
   asset ``package://heave_hil/crane.urdf`` with its link frames on ``viz/crane_tf`` (foxglove.FrameTransforms,
-  one per plant/state tap sample: what robot_state_publisher would send);
+  one per plant/state tap sample: what robot_state_publisher would send; hil.review.urdf.CraneTransforms, as the
+  recorder writes them into recordings; a replayed recording's own viz/crane_tf is not served twice);
 * the events verbatim, and as foxglove.Log on ``viz/log`` (Foxglove's Log panel);
 * every other recorded stream (health, plant/timing, recorder/status, ...) at full rate, subscribed
   on Zenoh only while a Foxglove client subscribes to its channel; never a control stream without a
