@@ -246,12 +246,19 @@ class Recorder:
             if seq > entry[1]:
                 entry[1] = seq
         if key == self.plant_state_topic or key == self.platform_state_topic:
-            try:
-                self._write_crane_tf(self.crane_pairing.plant(header_of(payload).t, payload, receive_ns,
-                                                              max(0, publish_ns - offset_ns))
-                                     if key == self.plant_state_topic else self.crane_pairing.platform(payload))
-            except DecodeError:  # a body that does not decode is in the file as it came; it only draws no frame
-                pass
+            self._derive_crane_tf(key, payload, receive_ns, max(0, publish_ns - offset_ns))
+
+    def _derive_crane_tf(self, key: str, payload: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+        """Under self.lock: a plant/state or platform/state just written; the frames it completes (a few us)."""
+        pairing = self.crane_pairing
+        try:
+            if key == self.plant_state_topic:
+                completed = pairing.plant(header_of(payload).t, payload, log_time_ns, publish_time_ns)
+            else:
+                completed = pairing.platform(payload)
+        except DecodeError:  # a body that does not decode is in the file as it came; it only draws no frame
+            return
+        self._write_crane_tf(completed)
 
     def _write_crane_tf(self, completed) -> None:
         """Under self.lock: viz/crane_tf of each completed plant/state, with that record's times and seq (log

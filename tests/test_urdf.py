@@ -169,6 +169,9 @@ def test_the_scene_on_viz_crane_draws_the_urdfs_joints(q, phi):
     assert np.allclose(drawn, urdf, atol=1e-12)
     sphere = entity.spheres[0].pose.position
     assert np.allclose([sphere.x, sphere.y, sphere.z], urdf[3], atol=1e-12)
+    from hil.review.rrd import crane_points  # the .rrd's (and the live rerun viewer's) drawing, n samples at once
+
+    assert np.allclose(crane_points(np.array([q]), *crane_geometry(RIG), np.array([phi]))[0], urdf, atol=1e-12)
 
 
 def test_the_recorders_pairing_gives_each_plant_state_its_periods_pitch():
