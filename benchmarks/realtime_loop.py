@@ -1,20 +1,25 @@
 """Real-time closed loop with all four services, beside the bare Zenoh floor of the same run.
 
-    python -m benchmarks.realtime_loop [--duration-s 60] [--rates 200 500] [--priority both|on|off]
+    python -m benchmarks.realtime_loop [--duration-s 60] [--rates 200 500 1000] [--runs 1]
+                                       [--priority both|on|off] [--loop-link peer --loop-link router]
 
-For each control rate (and with / without --rt-priority) it runs `hil run paper-c --mode
-real-time --set rig.timing.control_rate_hz=R` (router topology: every service a client of one
-Python router, as `hil run` deploys them) and reads the adapter's plant/timing stream back:
+For each control rate, link layout and scheduling it runs `hil run paper-c --mode real-time --set
+rig.timing.control_rate_hz=R` (default: real time's own defaults, plant and controller peer to peer,
+--rt-priority) and reads the adapter's plant/timing stream back:
 
 * latency = arrival of controller/command at the adapter - publish of the plant/measurement it
-  answers (paired by measurement_seq, one clock): one round trip through the router plus the
-  controller's step;
-* a missed deadline = a period whose command had not reached the adapter when the next began.
+  answers (paired by measurement_seq, one clock): the loop's round trip plus the controller's step;
+* a missed deadline = a period whose command had not reached the adapter when the next began; each
+  is checked against the adapter's own wake-ups: one whose measurement went out so late (wake_late_s
+  of its period) that the usual answer could not make it, or whose period began past the deadman, is
+  a host stall the timing stream shows; the others are counted apart.
 
-The floor is benchmarks.zenoh_floor.measure_floor (ping-pong RTT, 150 B, control QoS) in the
-same topology (router) and, for reference, peer to peer (this benchmark runs the router layout; `hil run
---loop-link peer|mesh` links the loop directly, and `lockstep_speed` measures those layouts).
-Prints numbers; not a test.
+The floors, measured in the same run (benchmarks.zenoh_floor, ping-pong RTT, 150 B, control QoS):
+"loop" is the peer floor placed as the loop is (ping where the plant runs, echo where the controller
+runs, SCHED_FIFO, the same Zenoh runtimes), the like-for-like floor of the peer-linked loop; "router"
+the same exchange through a router, unplaced, as the router layout's. Targets (issue 18): p50 <= 1.5x
+and p99 <= 2x the floor's; 200 Hz: no missed deadline; 500 Hz: <= 0.1 % missed. Prints numbers; not a
+test.
 """
 from __future__ import annotations
 
@@ -25,82 +30,103 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.zenoh_floor import cores, measure_floor
+from benchmarks.zenoh_floor import cores, measure_floor, measure_loop_floor
 from hil.recording.reader import open_recording
 from hil.session.run import run_session
 
-TARGETS = {200.0: (0.001, 1.5e-3), 500.0: (0.01, None)}  # rate -> (miss fraction, p99 s)
+MISS_TARGETS = {200.0: 0.0, 500.0: 0.001}  # rate -> missed-deadline fraction allowed
+P50_FACTOR, P99_FACTOR = 1.5, 2.0  # against the floor of the loop's layout
 
 
 def loop_figures(path: Path) -> dict:
     rec = open_recording(path)
     timing = rec.stream(next(tp for tp in rec.topics if tp.endswith("/plant/timing")))
+    period_s = float(np.median(np.diff(np.asarray(timing["header.t"], dtype=float))))
     rx = np.asarray(timing["command_receive_ns"], dtype=np.int64)
     tx = np.asarray(timing["measurement_publish_ns"], dtype=np.int64)
     missed = np.asarray(timing["deadline_missed"], dtype=bool)
+    wake_s = np.asarray(timing["wake_late_s"], dtype=float)
     answered = rx > 0
     lat_us = np.sort((rx[answered] - tx[answered]) / 1e3)
+    p50_s = float(np.percentile(lat_us, 50)) * 1e-6
+    # Row k times measurement k-1: it went out wake_s[k-1] late, so an answer of the usual latency came after
+    # boundary k when wake_s[k-1] + p50 > period; a period that began past the deadman is missed by itself.
+    idx = np.flatnonzero(missed)
+    stall = [(i > 0 and wake_s[i - 1] + p50_s > period_s) or wake_s[i] > 3 * period_s for i in idx]
+    unexplained = [int(i) for i, s in zip(idx, stall) if not s]
     states = rec.stream(next(tp for tp in rec.topics if tp.endswith("/plant/state")))
     arm = list(states["arm_state"])
     safe = [e.detail for e in rec.stream(next(tp for tp in rec.topics if tp.endswith("/events")))
             if e.kind == "safe_entered"]
-    wake = np.asarray(timing["wake_late_s"]) * 1e6
+    late = [(rx[i] - tx[i]) / 1e3 if rx[i] > 0 else float("inf") for i in unexplained]  # inf: never answered
     return {
-        "periods": len(missed),
-        "misses": int(missed.sum()),
-        "miss_fraction": float(missed.mean()) if len(missed) else 0.0,
+        "periods": len(missed), "misses": int(missed.sum()), "miss_fraction": float(missed.mean()) if len(missed) else 0.0,
+        "misses_host_stall": int(sum(stall)), "misses_unexplained": len(unexplained),
+        "unexplained_latency_us": [round(v) if v != float("inf") else "none" for v in late[:5]],
         "p50_us": float(np.percentile(lat_us, 50)), "p99_us": float(np.percentile(lat_us, 99)),
         "p999_us": float(np.percentile(lat_us, 99.9)), "max_us": float(lat_us[-1]),
-        "wake_late_p99_us": float(np.percentile(wake, 99)),
+        "wake_late_p99_us": float(np.percentile(wake_s, 99)) * 1e6, "wake_late_max_ms": float(wake_s.max()) * 1e3,
         "armed_fraction": arm.count("ARMED") / len(arm), "safe": safe,
     }
+
+
+def verdicts(rate: float, f: dict, floor: dict) -> str:
+    out = []
+    miss_target = MISS_TARGETS.get(rate)
+    if miss_target is not None:
+        out.append(f"misses {'met' if f['miss_fraction'] <= miss_target else 'NOT met'} (<= {miss_target:.1%})")
+    out.append(f"p50 {f['p50_us'] / floor['rtt_p50_us']:.2f}x floor ({'met' if f['p50_us'] <= P50_FACTOR * floor['rtt_p50_us'] else 'NOT met'}, "
+               f"<= {P50_FACTOR}x)")
+    out.append(f"p99 {f['p99_us'] / floor['rtt_p99_us']:.2f}x floor ({'met' if f['p99_us'] <= P99_FACTOR * floor['rtt_p99_us'] else 'NOT met'}, "
+               f"<= {P99_FACTOR:g}x)")
+    return "; ".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--duration-s", type=float, default=60.0)
-    p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
-    p.add_argument("--priority", choices=("both", "on", "off"), default="both",
-                   help="with --rt-priority (SCHED_FIFO + CPU pinning), without, or both")
+    p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0, 1000.0])
+    p.add_argument("--runs", type=int, default=1, help="sessions per rate, layout and scheduling")
+    p.add_argument("--priority", choices=("both", "on", "off"), default="on",
+                   help="with --rt-priority (SCHED_FIFO + CPU pinning, real time's default), without, or both")
     p.add_argument("--floor-n", type=int, default=3000)
     p.add_argument("--loop-link", action="append", choices=("router", "peer", "mesh"),
-                   help="hil run --loop-link layouts to run (repeatable; default: router)")
+                   help="hil run --loop-link layouts to run (repeatable; default: peer, real time's default)")
     args = p.parse_args(argv)
     info = cores()
     print(f"real-time loop: paper-c, {args.duration_s:g} s per run, {info['usable_cores']} usable cores "
           f"({info['cpu_count']} CPUs), Python {sys.version.split()[0]}", flush=True)
-    floors = {t: measure_floor(t, args.floor_n, runs=3) for t in ("router", "peer")}
-    for t, f in floors.items():
-        print(f"floor {t:>6}: RTT p50 {f['rtt_p50_us']:6.0f} us  p99 {f['rtt_p99_us']:6.0f} us  p99.9 "
-              f"{f['rtt_p999_us']:6.0f} us  {f['round_trips_per_s']:5.0f} round trips/s", flush=True)
-    priorities = {"both": [False, True], "on": [True], "off": [False]}[args.priority]
+    links = args.loop_link or ["peer"]
+    floors = {"router": measure_floor("router", args.floor_n, runs=3)}
+    placed = measure_loop_floor(args.floor_n, runs=3)
+    floors["loop"] = placed if placed is not None else measure_floor("peer", args.floor_n, runs=3)
+    for name, f in floors.items():
+        where = f" (ping CPU {f['placement']['plant']}, echo CPU {f['placement']['controller']}, SCHED_FIFO)" if "placement" in f else ""
+        print(f"floor {name:>6}: RTT p50 {f['rtt_p50_us']:6.0f} us  p99 {f['rtt_p99_us']:6.0f} us  p99.9 "
+              f"{f['rtt_p999_us']:6.0f} us  {f['round_trips_per_s']:5.0f} round trips/s{where}", flush=True)
+    priorities = {"both": [True, False], "on": [True], "off": [False]}[args.priority]
     with tempfile.TemporaryDirectory() as tmp:
-        for rate, link, rt in [(r, k, p) for r in args.rates for k in args.loop_link or ["router"] for p in priorities]:
-                out = Path(tmp) / f"loop-{rate:g}-{link}-{int(rt)}.mcap"
-                outcome = run_session("paper-c", [f"duration_s={args.duration_s}", f"rig.timing.control_rate_hz={rate}"],
-                                      mode="real-time", out=out, verbose=False, rt_priority=rt, loop_link=link)
-                if not out.exists():
-                    print(f"{rate:5.0f} Hz rt={'on' if rt else 'off'}: FAILED {outcome.failures}")
-                    continue
-                f = loop_figures(out)
-                floor = floors["router"]["rtt_p50_us"]
-                miss_target, p99_target = TARGETS.get(rate, (None, None))
-                verdict = []
-                if miss_target is not None:
-                    verdict.append(f"misses {'met' if f['miss_fraction'] <= miss_target else 'NOT met'} "
-                                   f"(<= {miss_target:.1%})")
-                if p99_target is not None:
-                    verdict.append(f"p99 {'met' if f['p99_us'] <= p99_target * 1e6 else 'NOT met'} (<= {p99_target * 1e3:g} ms)")
-                verdict.append(f"p50 {'met' if f['p50_us'] <= 1.3 * floor else 'NOT met'} (<= 1.3x floor)")
-                c = (outcome.metrics or {}).get("C_efficiency")
-                print(f"{rate:5.0f} Hz {link:>6} rt-priority {'on ' if rt else 'off'}: latency p50 {f['p50_us']:6.0f} us "
-                      f"({f['p50_us'] / floor:.2f}x router floor)  p99 {f['p99_us']:6.0f} us  p99.9 {f['p999_us']:6.0f} us  "
-                      f"max {f['max_us']:6.0f} us | missed {f['misses']}/{f['periods']} ({f['miss_fraction']:.3%}) | "
-                      f"wake late p99 {f['wake_late_p99_us']:.0f} us | ARMED {f['armed_fraction']:.1%}"
-                      + (f" | C_efficiency {c:.4f}" if c is not None else "")
-                      + f" | {'; '.join(verdict)}", flush=True)
-                for detail in f["safe"][:3]:
-                    print(f"      SAFE: {detail}")
+        for rate, link, rt, run in [(r, k, q, i) for r in args.rates for k in links for q in priorities
+                                    for i in range(args.runs)]:
+            out = Path(tmp) / f"loop-{rate:g}-{link}-{int(rt)}-{run}.mcap"
+            outcome = run_session("paper-c", [f"duration_s={args.duration_s}", f"rig.timing.control_rate_hz={rate}"],
+                                  mode="real-time", out=out, verbose=False, rt_priority=rt, loop_link=link)
+            label = f"{rate:5.0f} Hz {link:>6} rt-priority {'on ' if rt else 'off'} run {run + 1}"
+            if not out.exists():
+                print(f"{label}: FAILED {outcome.failures}")
+                continue
+            f = loop_figures(out)
+            floor = floors["router" if link == "router" else "loop"]
+            c = (outcome.metrics or {}).get("C_efficiency")
+            print(f"{label}: latency p50 {f['p50_us']:5.0f} us  p99 {f['p99_us']:5.0f} us  p99.9 {f['p999_us']:5.0f} us  "
+                  f"max {f['max_us']:6.0f} us | missed {f['misses']}/{f['periods']} ({f['miss_fraction']:.3%}; "
+                  f"{f['misses_host_stall']} after a late wake-up of the adapter, {f['misses_unexplained']} other"
+                  + (f", their latency {f['unexplained_latency_us']} us" if f["misses_unexplained"] else "")
+                  + f") | wake late p99 {f['wake_late_p99_us']:.0f} us, max {f['wake_late_max_ms']:.1f} ms | "
+                  f"ARMED {f['armed_fraction']:.1%}" + (f" | C_efficiency {c:.4f}" if c is not None else "")
+                  + f" | {verdicts(rate, f, floor)}", flush=True)
+            for detail in f["safe"][:3]:
+                print(f"      SAFE: {detail}")
     return 0
 
 

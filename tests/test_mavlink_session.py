@@ -102,10 +102,6 @@ def test_paper_c_through_mavlink_matches_the_simulated_backend(tmp_path, free_po
     # The hardware path really carried the session: every rig sample a measurement, commands answered them.
     meas = rec.stream("hil/local/plant/measurement")
     assert list(meas["header.seq"]) == list(range(int(round(DURATION_S / DT))))
-    timing = rec.stream("hil/local/plant/timing")
-    missed = float(np.mean(np.asarray(timing["deadline_missed"])))
-    if missed >= 0.05:  # a timing figure, and the host's: benchmarks measure it, this test only needs the path
-        pytest.skip(f"mavlink backend: the host delayed the loop ({100 * missed:.1f} % of deadlines missed)")
     # TIMESYNC offset and round trip of both links are in the recording.
     clock = [e.detail for e in rec.stream("hil/local/events") if e.kind == "clock_offset"]
     rig_rtts = [float(m.group(1)) for d in clock if (m := re.search(r"^at session end: rig TIMESYNC: .* round trip "
@@ -125,6 +121,12 @@ def test_paper_c_through_mavlink_matches_the_simulated_backend(tmp_path, free_po
     assert np.corrcoef(heave, ref_heave)[0, 1] > 0.95
     assert np.max(np.abs(actual["heave"])) > 0.14  # the 0.15 m heave really moved the platform
 
+    # What is left is the loop's timing, the host's as much as ours: benchmarks.armed_beside_load measures it.
+    timing = rec.stream("hil/local/plant/timing")
+    missed = float(np.mean(np.asarray(timing["deadline_missed"])))
+    if missed >= 0.05:
+        pytest.skip(f"mavlink backend: the path, the clocks and the platform checked; the host delayed the loop "
+                    f"({100 * missed:.1f} % of deadlines missed), so no efficiency to compare")
     check_stayed_armed(open_recording(sim_path), "simulated backend", not_armed_is_still, unexplained_safe)
     check_stayed_armed(rec, "MAVLink backend", rig_still_when_not_armed, unexplained_mavlink_safe)
     eff_sim, eff_mav = efficiency(sim_path), efficiency(mav_path)
