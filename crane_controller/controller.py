@@ -94,6 +94,14 @@ class ControllerInputs(NamedTuple):
     heave_m: float  # platform heave (from leg-length feedback)
     heave_rate_mps: float
     heave_accel_mps2: float
+    # The rest of the deck's in-plane motion (docs/conventions.md, "Frames"): surge along W's horizontal and the
+    # deck angle phi (= -pitch) about the rotation centre, measured like heave; rates and accelerations as given.
+    surge_m: float = 0.0
+    surge_rate_mps: float = 0.0
+    surge_accel_mps2: float = 0.0
+    deck_angle_rad: float = 0.0
+    deck_rate_radps: float = 0.0
+    deck_accel_radps2: float = 0.0
 
 
 class ControllerState(NamedTuple):
@@ -198,13 +206,22 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
     swing_angle, swing_rate = (pend.q4_rad - lean_angle, pend.rate_radps - lean_rate) if pend.aligned else (0.0, 0.0)
     sw = swing.swing_step(p.swing_damping, design.swing_gain, state.swing, swing_angle, swing_rate, dt)
 
-    # Reference: global path to the local frame (pure heave: subtract the platform's heave).
-    x_ref = (ref.position_m[0] + sw.offset_m, ref.position_m[1] - inp.heave_m)
+    # Reference: the path (and the damping's offset) held in W, mapped into the deck frame L through the
+    # moving base, x_W = R(phi) (x_L + r0) - r0 + p with p = [surge, heave] (docs/conventions.md):
+    # x_L = R^T (x_W - p) + (R^T r0 - r0), written so that a level deck reduces to x_W - p exactly.
+    cp, sp = math.cos(inp.deck_angle_rad), math.sin(inp.deck_angle_rad)
+    r0x, r0y = geom.base_offset_m
+    wx = ref.position_m[0] + sw.offset_m - inp.surge_m
+    wz = ref.position_m[1] - inp.heave_m
+    x_ref = ((cp * wx + sp * wz) + ((cp * r0x + sp * r0y) - r0x), (cp * wz - sp * wx) + ((cp * r0y - sp * r0x) - r0y))
     # The lead covers the spools' lag on what is planned (fast ramps of a move, the damping's
-    # acceleration); heave is tracked without it, which measured better (docs/results.md).
+    # acceleration); the base's motion is tracked without it, which measured better for heave (docs/results.md).
     lead = p.path_lead_s
-    xd_ref = (ref.velocity_mps[0] + sw.velocity_mps + lead * (ref.accel_mps2[0] + sw.accel_mps2),
-              ref.velocity_mps[1] - inp.heave_rate_mps + lead * ref.accel_mps2[1])
+    vx = ref.velocity_mps[0] + sw.velocity_mps + lead * (ref.accel_mps2[0] + sw.accel_mps2) - inp.surge_rate_mps
+    vz = ref.velocity_mps[1] - inp.heave_rate_mps + lead * ref.accel_mps2[1]
+    # v_L = R^T (v_W - p_dot) - phi_dot J (x_L + r0), J the quarter turn: the deck's rotation moves L's points.
+    phid = inp.deck_rate_radps
+    xd_ref = ((cp * vx + sp * vz) + phid * (x_ref[1] + r0y), (cp * vz - sp * vx) - phid * (x_ref[0] + r0x))
 
     jac = kinematics.jacobian(geom, q[0], q[1], q[2])
     x = kinematics.tool_point(geom, q[0], q[1], q[2])

@@ -29,6 +29,7 @@ class CraneGeometry:
     q_max: tuple[float, float, float]  # rad, rad, m (y^U)
     cylinder1: RevoluteCylinderMount
     cylinder2: RevoluteCylinderMount
+    base_offset_m: tuple[float, float] = (0.0, 0.0)  # r0: joint 1 from the deck's rotation centre, deck axes
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,11 @@ class PlatformStates:
     pitch_accel_radps2: np.ndarray
     leg_lengths_m: np.ndarray  # (n, 6)
     samples: list  # the profile's HeaveSample (pure heave) or PoseSample at each instant
+    surge_m: np.ndarray  # the in-plane rest of the pose (x: the crane's plane is x-z) ...
+    surge_rate_mps: np.ndarray
+    surge_accel_mps2: np.ndarray
+    sway_m: np.ndarray  # ... and what leaves the plane with roll
+    yaw_rad: np.ndarray
 
     def state(self, i: int) -> PlatformState:
         """platform_state_at at instant i, from what was computed already."""
@@ -83,14 +88,17 @@ def platform_states(profile: HeaveProfile, geometry: StewartGeometry, t_s: Seque
         zero = np.zeros(n)
         legs = leg_lengths_of(geometry, 0.0, 0.0, heave[:, 0], rotation_matrix(0.0, 0.0, 0.0), np.sqrt)
         return PlatformStates(times, heave[:, 0].copy(), heave[:, 1].copy(), heave[:, 2].copy(), zero, zero.copy(),
-                              zero.copy(), zero.copy(), np.stack(legs, axis=1).reshape(n, 6), samples)
+                              zero.copy(), zero.copy(), np.stack(legs, axis=1).reshape(n, 6), samples, zero.copy(),
+                              zero.copy(), zero.copy(), zero.copy(), zero.copy())
     samples = [pose_sample_of(profile, t) for t in times.tolist()]
     cols = np.array([(s.pose.x_m, s.pose.y_m, s.pose.z_m, s.pose.roll_rad, s.pose.pitch_rad, s.velocity.z_mps,
-                      s.velocity.pitch_radps, s.acceleration.z_mps2, s.acceleration.pitch_radps2) for s in samples]
-                    ).reshape(n, 9)
+                      s.velocity.pitch_radps, s.acceleration.z_mps2, s.acceleration.pitch_radps2, s.velocity.x_mps,
+                      s.acceleration.x_mps2, s.pose.yaw_rad) for s in samples]
+                    ).reshape(n, 12)
     rows = [rotation_matrix(s.pose.roll_rad, s.pose.pitch_rad, s.pose.yaw_rad) for s in samples]
     rotation = tuple(tuple(np.array([r[i][j] for r in rows]) for j in range(3)) for i in range(3))
     legs = leg_lengths_of(geometry, cols[:, 0], cols[:, 1], cols[:, 2], rotation, np.sqrt)
     return PlatformStates(times, cols[:, 2].copy(), cols[:, 5].copy(), cols[:, 7].copy(), cols[:, 3].copy(),
                           cols[:, 4].copy(), cols[:, 6].copy(), cols[:, 8].copy(), np.stack(legs, axis=1).reshape(n, 6),
-                          samples)
+                          samples, cols[:, 0].copy(), cols[:, 9].copy(), cols[:, 10].copy(), cols[:, 1].copy(),
+                          cols[:, 11].copy())

@@ -39,7 +39,7 @@ from hil.session.lockstep import (
     tick_time_s,
     wait_for_start,
 )
-from hil.sim.loop import controller_inputs
+from hil.sim.loop import controller_inputs, deck_feed_of_message
 from services._shell import SeqTracker, Service, main_of
 
 NAME = "controller"
@@ -126,7 +126,7 @@ class Controller:
         """The step's inputs for measurement `meas` (its doubles read from `payload` when given) and `plat`."""
         sensed = codec.measurement_of(meas) if payload is None else codec.measurement_from(meas, payload)
         return controller_inputs(self.svc.setup, meas.header.seq, meas.header.t, sensed, plat.heave_rate,
-                                 plat.heave_accel)
+                                 plat.heave_accel, deck_feed_of_message(plat))
 
     def rehearse(self) -> None:
         """The answer path without its effects: decode, inputs, step, encode of the last measurement, results

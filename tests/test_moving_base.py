@@ -15,10 +15,10 @@ import pytest
 import platform_motion as pm
 from hil.plant import dynamics as dyn
 from hil.plant.model import (
-    DeckTilt,
+    DeckMotion,
     PlantParams,
     base_vector,
-    deck_tilt,
+    deck_motion,
     initial_state,
     pack,
     truth,
@@ -59,8 +59,8 @@ J90 = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 def test_crane_plane_is_the_platform_x_z_plane_and_phi_is_minus_pitch():
     # positive pitch lowers the bow (+x = x1 outward): the boom tip goes down, so phi < 0
-    t = deck_tilt(roll_rad=0.01, pitch_rad=0.03, pitch_rate_radps=0.2, pitch_accel_radps2=-0.5)
-    assert t == DeckTilt(-0.03, -0.2, 0.5, 0.01)
+    t = deck_motion(roll_rad=0.01, pitch_rad=0.03, pitch_rate_radps=0.2, pitch_accel_radps2=-0.5)
+    assert t == DeckMotion(-0.03, -0.2, 0.5, 0.01)
     p = pm.rotation_matrix(0.0, 0.03, 0.0)
     x1_in_b = np.array([p[0][0], p[1][0], p[2][0]])
     assert x1_in_b[2] < 0.0 and math.atan2(x1_in_b[2], x1_in_b[0]) == pytest.approx(t.angle_rad)
@@ -68,7 +68,7 @@ def test_crane_plane_is_the_platform_x_z_plane_and_phi_is_minus_pitch():
 
 def test_static_tilt_payload_hangs_vertical_and_link_angles_stay(params):
     phi0 = math.radians(3.0)
-    tilt = DeckTilt(phi0)
+    tilt = DeckMotion(phi0)
     st = initial_state(params, Q0 + (0.0,), tilt=tilt)  # the cylinders hold the crane on the tilted deck
     base = base_vector(0.0, tilt)
     x = st.x.copy()
@@ -91,7 +91,7 @@ def test_deck_turning_about_joint1_gives_the_payload_the_analytic_forcing(params
     x = initial_state(p, Q0 + (0.1,)).x.copy()
     x[dyn.QD + 3] = 0.3
     phi, phid, phidd = 0.04, 0.2, -0.8
-    base = base_vector(0.0, DeckTilt(phi, phid, phidd))
+    base = base_vector(0.0, DeckMotion(phi, phid, phidd))
     acc = np.empty(2)
     qdd = dyn.accelerations_moving(x, np.zeros(3), False, base, p, acc)
     local = lambda q: np.array(truth(p, initial_state(p, tuple(q) + (0.0,)), 0.0).tool_local)  # noqa: E731
@@ -114,7 +114,7 @@ def test_locked_crane_on_a_rolling_deck_swings_the_payload_as_the_analytic_pendu
     the plant's q4 follows eq. (24) driven by P turning rigidly with the deck."""
     p = params_at_joint1
     amp, w = math.radians(2.0), 2.0 * math.pi * 0.5
-    tilt_at = lambda t: DeckTilt(amp * math.sin(w * t), amp * w * math.cos(w * t), -amp * w * w * math.sin(w * t))  # noqa: E731
+    tilt_at = lambda t: DeckMotion(amp * math.sin(w * t), amp * w * math.cos(w * t), -amp * w * w * math.sin(w * t))  # noqa: E731
     x = initial_state(p, Q0 + (0.0,)).x.copy()
     p_l = np.array(truth(p, initial_state(p, Q0 + (0.0,)), 0.0).tool_local)
     pl = rig.payload
@@ -165,7 +165,7 @@ def test_truth_tool_global_follows_the_deck_rotation(params, rig):
 
     def motion(t):
         s, c = math.sin(w * t), math.cos(w * t)
-        return DeckTilt(amp * s, amp * w * c, -amp * w * w * s), za * s, -za * w * w * s
+        return DeckMotion(amp * s, amp * w * c, -amp * w * w * s), za * s, -za * w * w * s
 
     x = st.x.copy()
     u = np.array([0.2, -0.1, 0.1])
@@ -191,12 +191,12 @@ def test_truth_tool_global_follows_the_deck_rotation(params, rig):
 
 def test_imu_feels_the_absolute_motion_on_a_tilted_deck(params):
     """At rest on a statically tilted deck the hanging pendulum's IMU reads g along the rod, as on a level one."""
-    tilt = DeckTilt(math.radians(4.0))
+    tilt = DeckMotion(math.radians(4.0))
     st = initial_state(params, Q0 + (0.0,), tilt=tilt)
     f = np.empty(2)
     dyn.imu_specific_force(st.x, np.zeros(3), False, base_vector(0.0, tilt), params, 0.1, f)
     np.testing.assert_allclose(f, (0.0, dyn.GRAVITY_MPS2), atol=1e-9)
-    rolled = DeckTilt(0.0, 0.0, 0.0, 0.1)
+    rolled = DeckMotion(0.0, 0.0, 0.0, 0.1)
     f_roll = np.empty(2)
     dyn.imu_specific_force(initial_state(params, Q0 + (0.0,), tilt=rolled).x, np.zeros(3), False,
                            base_vector(0.0, rolled), params, 0.1, f_roll)

@@ -34,6 +34,7 @@ class PlatformSetpoint:
     velocity: pm.PoseVelocity = pm.PoseVelocity()
     heave_accel_mps2: float = 0.0
     received: int = 0
+    surge_accel_mps2: float = 0.0  # the setpoint's afx: the plant feels surge (in the crane's plane)
 
     @property
     def heave_rate_mps(self) -> float:
@@ -102,7 +103,7 @@ class RigEmulator:
             self.setpoint = PlatformSetpoint(
                 pm.Pose(pos.x, pos.y, pos.z, old.roll_rad, old.pitch_rad, yaw),
                 pm.PoseVelocity(vel.x, vel.y, vel.z, rates.roll_radps, rates.pitch_radps, rates.yaw_radps),
-                acc.z, self.setpoint.received + 1)
+                acc.z, self.setpoint.received + 1, acc.x)
         elif kind == "SET_ATTITUDE_TARGET" and self._targets_platform(msg):
             e = frames.euler_ned_to_flu(frames.euler_from_quaternion(msg.q))
             r = frames.euler_ned_to_flu((msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate))
@@ -252,7 +253,8 @@ class RigEmulator:
                 switch = min(substeps, max(0, math.ceil((self._switch_s - t_prev) / plant_dt)))
             # MAVLink's attitude target has no angular acceleration: the pitch rate's change over the period.
             pitch_accel = (plat.velocity.pitch_radps - pitch_rate_prev) / (t - t_prev) if t > t_prev else 0.0
-            tilt = plant_model.deck_tilt(plat.pose.roll_rad, plat.pose.pitch_rad, plat.velocity.pitch_radps, pitch_accel)
+            tilt = plant_model.deck_motion(plat.pose.roll_rad, plat.pose.pitch_rad, plat.velocity.pitch_radps, pitch_accel,
+                                           plat.pose.x_m, plat.surge_accel_mps2)
             self.state = advance_plant(s, self.state, u_prev, u_now, lhv_prev if switch == substeps else lhv_now,
                                        accel_prev, plat.heave_accel_mps2, switch, tilt_prev, tilt)
             for _ in range(periods - 1):
@@ -262,7 +264,7 @@ class RigEmulator:
             legs = pm.leg_lengths(geometry, plat.pose)
             meas = sense_period(s, self.noise, t, self.state, u_now, lhv_now, plat.pose.z_m, plat.heave_accel_mps2,
                                 legs, tilt)
-            truth = plant_model.truth(s.plant_packed, self.state, plat.pose.z_m, tilt.angle_rad)
+            truth = plant_model.truth(s.plant_packed, self.state, plat.pose.z_m, tilt.angle_rad, tilt.surge_m)
             self.send_sample(t, meas, plat, k, truth, u_now, lhv_now)
             if t >= next_heartbeat:
                 self.send_heartbeat()

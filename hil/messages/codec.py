@@ -225,11 +225,12 @@ def measurement_in(payload: bytes) -> PlantMeasurement:
         raise BadInput(f"not a heave_hil.PlantMeasurement: {exc}") from None
 
 
-def tilt_of(msg: PlatformState) -> plant_model.DeckTilt:
-    """The deck rotation the plant feels from a platform/state message (level if it carries no pose)."""
-    if len(msg.orientation_rpy) < 3 or len(msg.velocity) < 6 or len(msg.acceleration) < 6:
+def deck_of(msg: PlatformState) -> plant_model.DeckMotion:
+    """The deck's rotation and surge the plant feels from a platform/state message (level if it carries no pose)."""
+    if len(msg.orientation_rpy) < 3 or len(msg.position) < 3 or len(msg.velocity) < 6 or len(msg.acceleration) < 6:
         return plant_model.LEVEL
-    return plant_model.deck_tilt(msg.orientation_rpy[0], msg.orientation_rpy[1], msg.velocity[4], msg.acceleration[4])
+    return plant_model.deck_motion(msg.orientation_rpy[0], msg.orientation_rpy[1], msg.velocity[4], msg.acceleration[4],
+                                   msg.position[0], msg.acceleration[0])
 
 
 COMMAND_STREAM = "controller/command"

@@ -6,19 +6,19 @@ equations over links 1-3 and the payload give M(q) qdd = tau + gravity - velocit
 q4 row is exactly eq. (24) (the crane feels the payload's reaction, the pendulum the tool-point
 acceleration including heave, eqs. (25)-(26)).
 
-The base is a moving frame (docs/conventions.md, "Frames"): the deck heaves by z(t) and turns in
-the crane's plane by phi(t) (= -pitch: the crane plane is the platform's x-z plane) about the
-platform's rotation centre, joint 1 sitting at r0 = (bx0, by0) on the deck from that centre. The
+The base is a moving frame (docs/conventions.md, "Frames"): the deck surges by x(t), heaves by z(t)
+and turns in the crane's plane by phi(t) (= -pitch: the crane plane is the platform's x-z plane)
+about the platform's rotation centre, joint 1 sitting at r0 = (bx0, by0) on the deck from it. The
 equations are written in the in-plane global axes (non-rotating, origin following joint 1):
 q1, q2, q3 are measured on the deck, so link angles enter as q1 + phi, q1 - q2 + phi and the
 links' angular rates as w + phi_dot; d/dphi of any crane point is its q1 column, so phi_ddot
 adds cols_q1 * phi_ddot to each body's acceleration and I * phi_ddot to each link's angular one.
 q4 stays the payload's absolute angle from the (in-plane) gravity vertical: the pendulum hangs by
-gravity, not by the deck. Gravity and heave together are the apparent gravity
-(0, -(g + zdd) cos(roll)) - a_B, a_B the acceleration of joint 1 from turning about the centre;
+gravity, not by the deck. Gravity, surge and heave together are the apparent gravity
+(-xdd, -(g + zdd) cos(roll)) - a_B, a_B the acceleration of joint 1 from turning about the centre;
 the out-of-plane angle (roll) only scales the in-plane gravity by cos(roll), a documented
 approximation (the out-of-plane motion and its rates are not modelled: a planar plant).
-With phi = phi_dot = phi_ddot = 0 and cos(roll) = 1 every operation below reduces exactly
+With xdd = phi = phi_dot = phi_ddot = 0 and cos(roll) = 1 every operation below reduces exactly
 (x + 0.0, 1.0 * x, x - (+0.0)) to the pure-heave model's, so its numbers stay bit-identical.
 Per cylinder: 2nd-order spool, orifice flow (17)-(18) with supply on the
 rod side, null leakage, piston-chamber pressure through bulk modulus and volume, a load-holding
@@ -62,14 +62,15 @@ N_PARAMS = len(PARAM_NAMES)
  LMIN0, LMIN1, STROKE0, STROKE1, STROKE2, BX0, BY0) = range(N_PARAMS)
 
 # The base's motion at one instant, one flat vector (the kernels take it as an array):
-# heave acceleration, in-plane deck angle phi, its rate and acceleration, cos(out-of-plane angle).
-N_BASE = 5
-B_HEAVE_ACCEL, B_ANGLE, B_RATE, B_ACCEL, B_COS_TILT = range(N_BASE)
+# heave acceleration, in-plane deck angle phi, its rate and acceleration, cos(out-of-plane angle), surge
+# acceleration (W's in-plane horizontal).
+N_BASE = 6
+B_HEAVE_ACCEL, B_ANGLE, B_RATE, B_ACCEL, B_COS_TILT, B_SURGE_ACCEL = range(N_BASE)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def apparent_gravity(base, p):
-    """In-plane (gravity - a_B): heave scaled by cos(roll), plus joint 1 turning about the centre at r0."""
+    """In-plane (gravity - a_B): surge, heave scaled by cos(roll), and joint 1 turning about the centre at r0."""
     phi, phid, phidd = base[B_ANGLE], base[B_RATE], base[B_ACCEL]
     g_eff = (GRAVITY_MPS2 + base[B_HEAVE_ACCEL]) * base[B_COS_TILT]
     cp, sp = math.cos(phi), math.sin(phi)
@@ -77,7 +78,7 @@ def apparent_gravity(base, p):
     ry = sp * p[BX0] + cp * p[BY0]
     ab0 = -phidd * ry - phid * phid * rx
     ab1 = phidd * rx - phid * phid * ry
-    return 0.0 - ab0, -g_eff - ab1  # exactly (+0.0, -(g + zdd)) without rotation
+    return (0.0 - base[B_SURGE_ACCEL]) - ab0, -g_eff - ab1  # exactly (+0.0, -(g + zdd)) without rotation or surge
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -364,14 +365,14 @@ def accelerations(x, u, lhv_open, heave_accel, p, tool_accel):
     return accelerations_moving(x, u, lhv_open, heave_only(heave_accel), p, tool_accel)
 
 
-N_TRUTH = 25  # q 4 | qd 4 | tool_local 2 | tool_global 2 | payload_global 2 | spool 3 | p_piston 3 | cylinder ext 3 | heave | deck angle
+N_TRUTH = 26  # q 4 | qd 4 | tool_local 2 | tool_global 2 | payload_global 2 | spool 3 | p_piston 3 | cylinder ext 3 | heave | deck angle | surge
 
 
 @njit(cache=True, error_model="numpy")
-def truth_vector(x, p, heave_m, deck_angle, out):
+def truth_vector(x, p, heave_m, deck_angle, surge_m, out):
     """The ground truth of state x as one flat vector (see N_TRUTH for the layout).
 
-    global = R(phi) (local + r0) - r0 + [0, heave]: W's origin is joint 1 at the neutral pose."""
+    global = R(phi) (local + r0) - r0 + [surge, heave]: W's origin is joint 1 at the neutral pose."""
     q1, q2, q3, q4 = x[Q], x[Q + 1], x[Q + 2], x[Q + 3]
     reach = p[L2] + q3
     th = q1 - q2
@@ -383,7 +384,7 @@ def truth_vector(x, p, heave_m, deck_angle, out):
     cp, sp = math.cos(deck_angle), math.sin(deck_angle)
     ox = (cp * p[BX0] - sp * p[BY0]) - p[BX0]  # joint 1's displacement by the deck's turn (0 at phi = 0)
     oy = (sp * p[BX0] + cp * p[BY0]) - p[BY0]
-    out[10] = (cp * tx - sp * ty) + ox
+    out[10] = ((cp * tx - sp * ty) + ox) + surge_m
     out[11] = (sp * tx + cp * ty) + oy + heave_m
     out[12] = out[10] + p[LC] * math.sin(q4)  # q4 absolute: the payload hangs from P in W
     out[13] = out[11] - p[LC] * math.cos(q4)
@@ -396,6 +397,7 @@ def truth_vector(x, p, heave_m, deck_angle, out):
         out[20 + i] = cyl[i, 1]
     out[23] = heave_m
     out[24] = deck_angle
+    out[25] = surge_m
 
 
 @njit(cache=True, error_model="numpy")

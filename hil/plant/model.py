@@ -78,28 +78,33 @@ class PlantState(NamedTuple):
     x: np.ndarray  # the 17 integrator states (see dynamics.py); treat as read-only
 
 
-class DeckTilt(NamedTuple):
-    """The deck's rotation as the planar plant feels it (docs/conventions.md, "Frames")."""
+class DeckMotion(NamedTuple):
+    """The deck's motion beyond heave as the planar plant feels it (docs/conventions.md, "Frames")."""
 
     angle_rad: float = 0.0  # phi: in the crane's plane, positive from x1 toward x2 (= -pitch)
     rate_radps: float = 0.0
     accel_radps2: float = 0.0
     out_of_plane_rad: float = 0.0  # roll: scales in-plane gravity by its cosine, nothing else
+    surge_m: float = 0.0  # the platform's x: W's in-plane horizontal
+    surge_accel_mps2: float = 0.0
 
 
-LEVEL = DeckTilt()
+LEVEL = DeckMotion()
 
 
-def deck_tilt(roll_rad: float, pitch_rad: float, pitch_rate_radps: float, pitch_accel_radps2: float) -> DeckTilt:
-    """The crane plane is the platform's x-z plane (x1 = forward): pitch turns it, roll tilts it out.
+def deck_motion(roll_rad: float, pitch_rad: float, pitch_rate_radps: float, pitch_accel_radps2: float,
+                surge_m: float = 0.0, surge_accel_mps2: float = 0.0) -> DeckMotion:
+    """The crane plane is the platform's x-z plane (x1 = forward): pitch turns it, surge moves it along x1,
+    roll tilts it out (sway and yaw move it out of plane: not felt, hil.review.motion reports them).
 
     Euler-angle rates stand in for the body rate (they coincide near level, pose.py)."""
-    return DeckTilt(-pitch_rad, -pitch_rate_radps, -pitch_accel_radps2, roll_rad)
+    return DeckMotion(-pitch_rad, -pitch_rate_radps, -pitch_accel_radps2, roll_rad, surge_m, surge_accel_mps2)
 
 
-def deck_tilt_of_pose(pose, velocity, acceleration) -> DeckTilt:
-    """deck_tilt of a platform_motion Pose, PoseVelocity, PoseAcceleration."""
-    return deck_tilt(pose.roll_rad, pose.pitch_rad, velocity.pitch_radps, acceleration.pitch_radps2)
+def deck_motion_of_pose(pose, velocity, acceleration) -> DeckMotion:
+    """deck_motion of a platform_motion Pose, PoseVelocity, PoseAcceleration."""
+    return deck_motion(pose.roll_rad, pose.pitch_rad, velocity.pitch_radps, acceleration.pitch_radps2, pose.x_m,
+                       acceleration.x_mps2)
 
 
 class PlantInputs(NamedTuple):
@@ -107,13 +112,14 @@ class PlantInputs(NamedTuple):
     load_holding_open: bool
     heave_accel_start_mps2: float  # platform heave acceleration at the period's start
     heave_accel_end_mps2: float  # ... and at its end (linear in between)
-    tilt_start: DeckTilt = LEVEL  # the deck's rotation at the period's start
-    tilt_end: DeckTilt = LEVEL  # ... and at its end (linear in between, like the heave acceleration)
+    tilt_start: DeckMotion = LEVEL  # the deck's rotation and surge at the period's start
+    tilt_end: DeckMotion = LEVEL  # ... and at its end (linear in between, like the heave acceleration)
 
 
-def base_vector(heave_accel_mps2: float, tilt: DeckTilt) -> np.ndarray:
+def base_vector(heave_accel_mps2: float, tilt: DeckMotion) -> np.ndarray:
     """The kernel's base-motion vector (dynamics.N_BASE)."""
     b = np.empty(dyn.N_BASE)
+    b[dyn.B_SURGE_ACCEL] = tilt.surge_accel_mps2
     b[dyn.B_HEAVE_ACCEL] = heave_accel_mps2
     b[dyn.B_ANGLE] = tilt.angle_rad
     b[dyn.B_RATE] = tilt.rate_radps
@@ -122,9 +128,10 @@ def base_vector(heave_accel_mps2: float, tilt: DeckTilt) -> np.ndarray:
     return b
 
 
-def base_vectors(heave_accel_mps2: np.ndarray, tilt: DeckTilt) -> np.ndarray:
+def base_vectors(heave_accel_mps2: np.ndarray, tilt: DeckMotion) -> np.ndarray:
     """base_vector at many instants, rows of an (n, N_BASE) array; `tilt`'s fields are arrays over them."""
     b = np.empty((len(heave_accel_mps2), dyn.N_BASE))
+    b[:, dyn.B_SURGE_ACCEL] = tilt.surge_accel_mps2
     b[:, dyn.B_HEAVE_ACCEL] = heave_accel_mps2
     b[:, dyn.B_ANGLE] = tilt.angle_rad
     b[:, dyn.B_RATE] = tilt.rate_radps
@@ -134,7 +141,7 @@ def base_vectors(heave_accel_mps2: np.ndarray, tilt: DeckTilt) -> np.ndarray:
 
 
 def initial_state(params: np.ndarray, q: tuple[float, float, float, float], t_s: float = 0.0,
-                  tilt: DeckTilt = LEVEL) -> PlantState:
+                  tilt: DeckMotion = LEVEL) -> PlantState:
     """At rest at q with each piston pressure holding the crane still (the payload released at q4) on a deck
     statically at `tilt`."""
     x = np.zeros(dyn.N_STATE)
@@ -182,10 +189,11 @@ class PlantTruth(NamedTuple):
     cylinder_position: tuple[float, float, float]
 
 
-def truth(params: np.ndarray, state: PlantState, heave_m: float, deck_angle_rad: float = 0.0) -> PlantTruth:
-    """Ground truth in named fields. Global = R(phi) (local + r0) - r0 + [0, heave] (W: joint 1 at neutral)."""
+def truth(params: np.ndarray, state: PlantState, heave_m: float, deck_angle_rad: float = 0.0,
+          surge_m: float = 0.0) -> PlantTruth:
+    """Ground truth in named fields. Global = R(phi) (local + r0) - r0 + [surge, heave] (W: joint 1 at neutral)."""
     out = np.empty(dyn.N_TRUTH)
-    dyn.truth_vector(state.x, params, heave_m, deck_angle_rad, out)
+    dyn.truth_vector(state.x, params, heave_m, deck_angle_rad, surge_m, out)
     return truth_of_vector(out.tolist())
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from . import dynamics as dyn
-from .model import LEVEL, DeckTilt, base_vector
+from .model import LEVEL, DeckMotion, base_vector
 from .params import Sensors
 
 SOURCES = ("telescope_pot", "imu_gyro", "imu_accel", "pressure", "leg_length", "mru")
@@ -113,7 +113,7 @@ def sense(
     heave_accel_mps2: float,
     leg_lengths_m: tuple[float, ...],
     dt_s: float,
-    tilt: DeckTilt = LEVEL,
+    tilt: DeckMotion = LEVEL,
 ) -> Measurement:
     """The sensors at state x; the pendulum IMU feels the absolute motion (heave and the deck's `tilt`)."""
     force = np.empty(2)

@@ -4,7 +4,8 @@ A (hold, payload released): time until |q4| stays below 1 deg, its peak, the too
 excursion. B (line): deviation from the line during the move (RMS, max), peak swing during the
 move, residual swing from two pendulum periods after arrival. C (heave): compensation efficiency
 = 1 - RMS(global vertical tool deviation) / RMS(heave) and the pendulum's RMS and peak, both after
-the first 10 s. Every session: the tool point's lasting offset from its final target (what the
+the first 10 s, and beside it the motion-compensation efficiency of any deck motion (heave, pitch,
+surge: hil.review.motion), per axis, with the out-of-plane part apart. Every session: the tool point's lasting offset from its final target (what the
 paper's LQR form leaves behind).
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ import math
 
 import numpy as np
 
+from hil.review.motion import motion_metrics
 from hil.review.series import SessionSeries
 from hil.scenario.schema import Scenario
 
@@ -97,6 +99,9 @@ def compute(series: SessionSeries, scenario: Scenario, period_s: float) -> dict:
         out["C_tool_vertical_rms_m"] = _rms(vertical_dev)
         out["C_tool_horizontal_rms_m"] = _rms(series.tool_global_m[late, 0] - final_target[0])
         out["C_efficiency"] = 1.0 - _rms(vertical_dev) / heave_rms if heave_rms > 0 else None
+        # Beside it, the motion metric that means the same for any deck motion (hil.review.motion).
+        out.update(motion_metrics(series.tool_global_m[late], series.tool_local_m[late], final_target,
+                                  series.deck_pose[late], series.base_offset_m))
         out["C_q4_rms_deg"] = _rms(q4_deg[late])
         out["C_q4_peak_deg"] = float(np.max(np.abs(q4_deg[late]))) if np.any(late) else None
     return out

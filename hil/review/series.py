@@ -27,17 +27,21 @@ class SessionSeries:
     q4_estimate_rad: np.ndarray
     u: np.ndarray  # (n, 3)
     valve_scale: np.ndarray
+    deck_pose: np.ndarray  # (n, 6) the platform's pose: surge, sway, heave m; roll, pitch, yaw rad (pose.py)
+    base_offset_m: tuple[float, float]  # r0: joint 1 from the platform's rotation centre, deck axes (the rig's)
 
 
 # A collected row: t | q 4 | tool_global 2 | tool_local 2 | heave | x_ref 2 | lqr 3 | q4 estimate | u 3 | valve scale
-ROW_WIDTH = 20
+# | deck pose 6
+ROW_WIDTH = 26
 
 
 class SeriesCollector:
     """A Sink that keeps the columns metrics need (the 'metrics only' mode for sweeps), up to n periods."""
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, base_offset_m: tuple[float, float]):
         self._cap = n
+        self.base_offset_m = (float(base_offset_m[0]), float(base_offset_m[1]))
         self._rows: list[tuple] = []  # one flat tuple per period: appending is cheaper than numpy row writes
 
     @property
@@ -50,17 +54,18 @@ class SeriesCollector:
         tr = p.truth
         c = p.command
         self._rows.append((p.t_s, *tr.q, *tr.tool_global, *tr.tool_local, p.platform.heave_m, *c.x_ref, c.lqr_accel,
-                           c.lqr_velocity, c.lqr_offset, c.q4_estimate, *c.u, c.valve_scale))
+                           c.lqr_velocity, c.lqr_offset, c.q4_estimate, *c.u, c.valve_scale,
+                           *p.platform.pose.as_tuple()))
 
     def series(self) -> SessionSeries:
-        return series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH))
+        return series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH), self.base_offset_m)
 
 
-def series_of_rows(a: np.ndarray) -> SessionSeries:
+def series_of_rows(a: np.ndarray, base_offset_m: tuple[float, float]) -> SessionSeries:
     """SessionSeries of an (n, ROW_WIDTH) array of SeriesCollector rows."""
     return SessionSeries(a[:, 0].copy(), a[:, 1:5].copy(), a[:, 5:7].copy(), a[:, 7:9].copy(), a[:, 9].copy(),
                          a[:, 10:12].copy(), a[:, 12].copy(), a[:, 13].copy(), a[:, 14].copy(), a[:, 15].copy(),
-                         a[:, 16:19].copy(), a[:, 19].copy())
+                         a[:, 16:19].copy(), a[:, 19].copy(), a[:, 20:26].copy(), base_offset_m)
 
 
 def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, object]:
@@ -84,6 +89,7 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
     ps = rec.stream(needed["plant/state"])
     cs = rec.stream(needed["controller/status"])
     n = min(len(ps), len(cs))
+    t = np.asarray(ps["header.t"][:n])
     series = SessionSeries(
         t_s=np.asarray(ps["header.t"][:n]),
         q=np.asarray(ps["q"][:n]),
@@ -97,5 +103,26 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
         q4_estimate_rad=np.asarray(cs["q4_estimate"][:n]),
         u=np.asarray(ps["u_applied"][:n]),
         valve_scale=np.asarray(cs["valve_scale"][:n]),
+        deck_pose=_deck_pose(rec, keys.topic(session, "platform/state"), t, np.asarray(ps["heave"][:n])),
+        base_offset_m=tuple(float(v) for v in (config.get("plant_truth", {}).get("rig") or config["rig"])["geometry"]["base_offset_m"]),
     )
     return series, scenario, config, rec
+
+
+def _deck_pose(rec, topic: str, t: np.ndarray, heave_m: np.ndarray) -> np.ndarray:
+    """The platform's pose at the plant's instants t, from its platform/state stream (pure heave without one)."""
+    pose = np.zeros((len(t), 6))
+    pose[:, 2] = heave_m
+    if topic not in rec.topics:
+        return pose
+    plat = rec.stream(topic)
+    if not len(plat):
+        return pose
+    tp = np.asarray(plat["header.t"])
+    position, rpy = np.asarray(plat["position"]), np.asarray(plat["orientation_rpy"])
+    if position.ndim != 2 or position.shape[1:] != (3,) or rpy.shape != position.shape:
+        return pose
+    for i, column in enumerate((position[:, 0], position[:, 1], None, rpy[:, 0], rpy[:, 1], rpy[:, 2])):
+        if column is not None:
+            pose[:, i] = np.interp(t, tp, column)  # the same instants in a lockstep recording: exact
+    return pose

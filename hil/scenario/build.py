@@ -75,6 +75,7 @@ def nominal_model(rig: Rig) -> NominalModel:
             g.link1_length_m, g.link2_length_m, g.q_min, g.q_max,
             RevoluteCylinderMount(g.cylinder1.a_m, g.cylinder1.b_m, g.cylinder1.phi_rad),
             RevoluteCylinderMount(g.cylinder2.a_m, g.cylinder2.b_m, g.cylinder2.phi_rad),
+            (float(g.base_offset_m[0]), float(g.base_offset_m[1])),
         ),
         payload=PayloadModel(rig.payload.com_distance_m, rig.payload.mass_kg, rig.payload.inertia_com_kgm2,
                              rig.payload.damping_Nms),

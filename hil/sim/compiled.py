@@ -40,6 +40,7 @@ from hil.sim.loop import (
     Sink,
     Timings,
     make_noise,
+    measured_deck,
     transport_delay_steps,
 )
 
@@ -85,10 +86,15 @@ class OpenLoop:
         # The platform at t = 0, then at t_{k-1} + dt, as hil.sim.loop.run computes them (not k dt).
         self.times = [0.0 if k == 0 else (k - 1) * dt_c + dt_c for k in range(k0, k1 + 1)]
         self.platform = plat = pm.platform_states(setup.profile, setup.platform_geometry, self.times)
-        tilt = plant_model.deck_tilt(plat.roll_rad, plat.pitch_rad, plat.pitch_rate_radps, plat.pitch_accel_radps2)
+        tilt = plant_model.deck_motion(plat.roll_rad, plat.pitch_rad, plat.pitch_rate_radps, plat.pitch_accel_radps2,
+                                       plat.surge_m, plat.surge_accel_mps2)
         self.base = plant_model.base_vectors(plat.heave_accel_mps2, tilt)
-        self.heave_m, self.deck_angle_rad = plat.heave_m, tilt.angle_rad
-        self.heave_rate_mps, self.heave_accel_mps2 = plat.heave_rate_mps, plat.heave_accel_mps2
+        self.heave_m, self.deck_angle_rad, self.surge_m = plat.heave_m, tilt.angle_rad, plat.surge_m
+        self.pose = np.column_stack([plat.surge_m, plat.sway_m, plat.heave_m, plat.roll_rad, plat.pitch_rad,
+                                     plat.yaw_rad])[:n]  # the series' deck pose (hil.review.series)
+        # The in-plane motion the controller is given (hil.sim.loop.controller_inputs): rates as they are, phi = -pitch.
+        self.rates = np.column_stack([plat.heave_rate_mps, plat.heave_accel_mps2, plat.surge_rate_mps,
+                                      plat.surge_accel_mps2, -plat.pitch_rate_radps, -plat.pitch_accel_radps2])
 
         noise, spec = self.noise, setup.rig.sensors
         self.draws = np.zeros((n, N_DRAWS))
@@ -103,8 +109,10 @@ class OpenLoop:
         else:
             legs = legs + 0.0  # sense adds draw() = 0.0 too
         self.legs_measured = legs.tolist()
-        self.heave_measured_m = np.array([pm.heave_from_leg_lengths(setup.platform_geometry, row)
-                                          for row in self.legs_measured])
+        # (surge, heave, phi) from the noisy legs, as hil.sim.loop.controller_inputs measures them.
+        measured = [measured_deck(setup.platform_geometry, row, plat.state(i).pose)
+                    for i, row in enumerate(self.legs_measured)]
+        self.deck_measured = np.array([(x, z, -pitch) for x, z, pitch in measured]).reshape(n, 3)
 
         # The move's reference and planned lean, each setpoint applied on its tick as run() does.
         rows = []
@@ -138,9 +146,9 @@ def sources_digest() -> str:
 
 def _compiled_periods(digest: str):
     @njit(cache=True, error_model="numpy")
-    def periods(k0, x, u, ctrl, design, params, dt_p, substeps, dt_c, base, heave_m, deck_angle_rad,
-                heave_rate_mps, heave_accel_mps2, heave_measured_m, reference, draws, imu_distance_m, counts_per_rad,
-                telescope_resolution_m, gyro_bias, accel_bias0, accel_bias1, records):
+    def periods(k0, x, u, ctrl, design, params, dt_p, substeps, dt_c, base, heave_m, deck_angle_rad, surge_m,
+                rates, deck_measured, reference, draws, imu_distance_m, counts_per_rad, telescope_resolution_m,
+                gyro_bias, accel_bias0, accel_bias1, records):
         """hil.sim.loop.run's periods k0 .. k0 + len(records) - 1 (the arrays indexed from k0); x and u (the command
         on the valves) advance in place. Returns the controller state and the row whose plant step went
         non-finite (-1: none)."""
@@ -155,8 +163,9 @@ def _compiled_periods(digest: str):
                 x, force[0], force[1], counts_per_rad, telescope_resolution_m, d[D_TELESCOPE], d[D_PRESSURE0],
                 d[D_PRESSURE1], d[D_PRESSURE2], gyro_bias, d[D_GYRO], accel_bias0, accel_bias1, d[D_ACCEL0],
                 d[D_ACCEL1])
-            inp = cc.ControllerInputs(t, k, joints, telescope, gyro, specific_force, pressures, heave_measured_m[i],
-                                      heave_rate_mps[i], heave_accel_mps2[i])
+            m, v = deck_measured[i], rates[i]
+            inp = cc.ControllerInputs(t, k, joints, telescope, gyro, specific_force, pressures, m[1], v[0], v[1], m[0],
+                                      v[2], v[3], m[2], v[4], v[5])
             r = reference[i]
             ctrl, out = controller.step_on(design, ctrl, inp, ToolReference((r[0], r[1]), (r[2], r[3]), (r[4], r[5])),
                                            (r[6], r[7]))
@@ -175,7 +184,7 @@ def _compiled_periods(digest: str):
             rec[R_Q4E], rec[R_Q4E + 1] = out.q4_estimate, out.q4_rate_estimate
             rec[R_TOOL], rec[R_TOOL + 1] = out.tool_measured
             rec[R_SCALE] = out.valve_scale
-            dyn.truth_vector(x, params, heave_m[i], deck_angle_rad[i], rec[R_TRUTH:])
+            dyn.truth_vector(x, params, heave_m[i], deck_angle_rad[i], surge_m[i], rec[R_TRUTH:])
             u[0], u[1], u[2] = out.u
             if not dyn.advance_moving(x, u, True, base[i], base[i + 1], params, dt_p, substeps):
                 return ctrl, i
@@ -186,14 +195,14 @@ def _compiled_periods(digest: str):
 _periods = _compiled_periods(sources_digest())
 
 
-def series_of(records: np.ndarray) -> SessionSeries:
-    """The series metrics read, from the periods' records."""
+def series_of(records: np.ndarray, deck_pose: np.ndarray, base_offset_m: tuple[float, float]) -> SessionSeries:
+    """The series metrics read, from the periods' records and the platform's poses."""
     tr = records[:, R_TRUTH:]
     col = lambda a: np.ascontiguousarray(a)  # noqa: E731 (columns as the collector gives them: contiguous)
     return SessionSeries(col(records[:, R_T]), col(tr[:, 0:4]), col(tr[:, 10:12]), col(tr[:, 8:10]), col(tr[:, 23]),
                          col(records[:, R_X_REF:R_X_REF + 2]), col(records[:, R_LQR]), col(records[:, R_LQR + 1]),
                          col(records[:, R_LQR + 2]), col(records[:, R_Q4E]), col(records[:, R_U:R_U + 3]),
-                         col(records[:, R_SCALE]))
+                         col(records[:, R_SCALE]), deck_pose, base_offset_m)
 
 
 def _emit(sink: Sink, k0: int, open_loop: OpenLoop, records: np.ndarray) -> None:
@@ -224,6 +233,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
     x = plant_model.initial_state(params, setup.initial_q).x.copy()
     u = np.zeros(3)  # the command on the valves
     records = np.empty((n, RECORD_WIDTH))
+    deck_pose = np.empty((n, 6))
     spec = setup.rig.sensors
     counts_per_rad = spec.encoder_counts_per_rev / (2.0 * math.pi)
     open_loop = OpenLoop(setup)
@@ -242,9 +252,10 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
                 gc.enable()
         t1 = perf()
         ol = open_loop
+        deck_pose[k0:k1] = ol.pose
         ctrl, failed = _periods(
             k0, x, u, ctrl, design, params, setup.plant_dt_s, setup.rig.timing.substeps, dt_c, ol.base, ol.heave_m,
-            ol.deck_angle_rad, ol.heave_rate_mps, ol.heave_accel_mps2, ol.heave_measured_m, ol.reference, ol.draws,
+            ol.deck_angle_rad, ol.surge_m, ol.rates, ol.deck_measured, ol.reference, ol.draws,
             spec.imu_distance_m, counts_per_rad, spec.telescope_resolution_m, ol.noise.gyro_bias,
             ol.noise.accel_bias[0], ol.noise.accel_bias[1], records[k0:k1])
         t2 = perf()
@@ -261,4 +272,5 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
             progress((k1 - 1) * dt_c)
     timings.wall_s = perf() - wall0
     timings.simulated_s = n * dt_c
-    return SimResult(n, timings), series_of(records)
+    r0 = setup.plant.rig.geometry.base_offset_m  # the plant's truth (its rig may be patched apart)
+    return SimResult(n, timings), series_of(records, deck_pose, (float(r0[0]), float(r0[1])))

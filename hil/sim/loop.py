@@ -21,7 +21,7 @@ from crane_controller.controller import ControllerOutput
 from hil.config import ConfigError
 from hil.plant import model as plant_model
 from hil.plant.faults import SensorFaults, sensor_fault_events
-from hil.plant.model import LEVEL, DeckTilt, PlantInputs, PlantTruth
+from hil.plant.model import LEVEL, DeckMotion, PlantInputs, PlantTruth
 from hil.plant.sensors import Measurement, SensorNoise, sense
 from hil.scenario.build import SessionSetup
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
@@ -84,37 +84,81 @@ def make_noise(setup: SessionSetup) -> SensorNoise:
 
 def sense_period(setup: SessionSetup, noise: SensorNoise, t_s: float, state: plant_model.PlantState,
                  u_applied: tuple[float, float, float], load_holding_open: bool, heave_m: float,
-                 heave_accel_mps2: float, leg_lengths_m: tuple[float, ...], tilt: DeckTilt = LEVEL) -> Measurement:
+                 heave_accel_mps2: float, leg_lengths_m: tuple[float, ...], tilt: DeckMotion = LEVEL) -> Measurement:
     """The sensors at the start of a control period, with the command currently on the valves."""
     return sense(setup.plant_packed, setup.rig.sensors, noise, t_s, state.x, np.asarray(u_applied), load_holding_open,
                  heave_m, heave_accel_mps2, leg_lengths_m, setup.control_dt_s, tilt)
 
 
-def platform_tilt(plat: pm.PlatformState) -> DeckTilt:
+def platform_deck(plat: pm.PlatformState) -> DeckMotion:
     """The deck rotation the planar plant feels from a platform state (pitch in plane, roll out of it)."""
-    return plant_model.deck_tilt_of_pose(plat.pose, plat.velocity, plat.acceleration)
+    return plant_model.deck_motion_of_pose(plat.pose, plat.velocity, plat.acceleration)
 
 
-def _tilt_between(a: DeckTilt, b: DeckTilt, f: float) -> DeckTilt:
+def _tilt_between(a: DeckMotion, b: DeckMotion, f: float) -> DeckMotion:
     """Linear across a period, like the heave acceleration."""
-    return DeckTilt(*(x0 + (x1 - x0) * f for x0, x1 in zip(a, b)))
+    return DeckMotion(*(x0 + (x1 - x0) * f for x0, x1 in zip(a, b)))
+
+
+class DeckFeed(NamedTuple):
+    """What the platform's state stream gives the controller beyond heave: the commanded pose (the leg
+    feedback's forward kinematics starts from it) and the in-plane rates and accelerations."""
+
+    pose: pm.Pose = pm.Pose()
+    surge_rate_mps: float = 0.0
+    surge_accel_mps2: float = 0.0
+    pitch_rate_radps: float = 0.0
+    pitch_accel_radps2: float = 0.0
+
+
+LEVEL_FEED = DeckFeed()
+
+
+def deck_feed(plat: pm.PlatformState) -> DeckFeed:
+    """The DeckFeed of a platform state."""
+    return DeckFeed(plat.pose, plat.velocity.x_mps, plat.acceleration.x_mps2, plat.velocity.pitch_radps,
+                    plat.acceleration.pitch_radps2)
+
+
+def deck_feed_of_message(msg) -> DeckFeed:
+    """The DeckFeed of a platform/state message (level if it carries no pose)."""
+    if len(msg.position) < 3 or len(msg.orientation_rpy) < 3 or len(msg.velocity) < 6 or len(msg.acceleration) < 6:
+        return LEVEL_FEED
+    (x, y, z), (roll, pitch, yaw) = msg.position, msg.orientation_rpy
+    return DeckFeed(pm.Pose(x, y, z, roll, pitch, yaw), msg.velocity[0], msg.acceleration[0], msg.velocity[4],
+                    msg.acceleration[4])
+
+
+def measured_deck(geometry: pm.StewartGeometry, leg_lengths_m, commanded: pm.Pose) -> tuple[float, float, float]:
+    """(surge, heave, pitch) of the platform from its (noisy) leg-length feedback.
+
+    A pure-heave pose has a closed form (the legs' mean); any other is found by the forward kinematics from
+    the commanded pose (Newton, one or two steps for the feedback's noise)."""
+    p = commanded
+    if p.x_m == 0.0 and p.y_m == 0.0 and p.roll_rad == 0.0 and p.pitch_rad == 0.0 and p.yaw_rad == 0.0:
+        return 0.0, pm.heave_from_leg_lengths(geometry, leg_lengths_m), 0.0
+    pose = pm.forward_kinematics(geometry, leg_lengths_m, guess=p)
+    return pose.x_m, pose.z_m, pose.pitch_rad
 
 
 def controller_inputs(setup: SessionSetup, k: int, t_s: float, meas: Measurement,
-                      heave_rate_mps: float, heave_accel_mps2: float) -> cc.ControllerInputs:
-    """What the controller gets from a measurement and the platform's state at t."""
-    heave_meas = (meas.mru_heave_m if setup.scenario.plant.mru_grade_heave
-                  else pm.heave_from_leg_lengths(setup.platform_geometry, meas.leg_lengths_m))
-    # Positional, in ControllerInputs' field order (keywords cost ~1 us on this path).
+                      heave_rate_mps: float, heave_accel_mps2: float, feed: DeckFeed = LEVEL_FEED) -> cc.ControllerInputs:
+    """What the controller gets from a measurement and the platform's state at t (heave, and the rest of the
+    deck's in-plane motion in `feed`): pose from the leg feedback (or heave from the MRU), rates as given."""
+    surge, heave_meas, pitch = measured_deck(setup.platform_geometry, meas.leg_lengths_m, feed.pose)
+    if setup.scenario.plant.mru_grade_heave:
+        heave_meas = meas.mru_heave_m
+    # Positional, in ControllerInputs' field order (keywords cost ~1 us on this path); phi = -pitch.
     return cc.ControllerInputs(t_s, k, meas.joint_angles_rad, meas.telescope_m, meas.gyro_radps,
                                meas.specific_force_mps2, meas.piston_pressure_Pa, heave_meas, heave_rate_mps,
-                               heave_accel_mps2)
+                               heave_accel_mps2, surge, feed.surge_rate_mps, feed.surge_accel_mps2, -pitch,
+                               -feed.pitch_rate_radps, -feed.pitch_accel_radps2)
 
 
 def advance_plant(setup: SessionSetup, state: plant_model.PlantState, previous_u: tuple[float, float, float],
                   u_applied: tuple[float, float, float], load_holding_open: bool,
                   heave_accel_start_mps2: float, heave_accel_end_mps2: float, delay_steps: int,
-                  tilt_start: DeckTilt = LEVEL, tilt_end: DeckTilt = LEVEL) -> plant_model.PlantState:
+                  tilt_start: DeckMotion = LEVEL, tilt_end: DeckMotion = LEVEL) -> plant_model.PlantState:
     """The plant over one control period [t, t + dt]: `previous_u` for the delay, then `u_applied`.
 
     The heave acceleration and the deck's tilt go linearly from their start to their end values."""
@@ -167,21 +211,21 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
     perf = time.perf_counter
     wall0 = perf()
     plat = pm.platform_state_at(setup.profile, geometry, 0.0)
-    tilt = platform_tilt(plat)
+    tilt = platform_deck(plat)
     for k in range(n_periods):
         t = k * dt_c
         plat_next = pm.platform_state_at(setup.profile, geometry, t + dt_c)
-        tilt_next = platform_tilt(plat_next)
+        tilt_next = platform_deck(plat_next)
         t0 = perf()
         meas = sense_period(setup, noise, t, state, u_applied, True, plat.heave_m, plat.heave_accel_mps2,
                             plat.leg_lengths_m, tilt)
         t1 = perf()
-        inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2)
+        inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2, deck_feed(plat))
         if k in setpoints:  # a scenario's setpoint: the same tick as the controller service
             ctrl, _move = apply_setpoint(ctrl, t, setpoints[k].target_m, setpoints[k].move_duration_s)
         ctrl, out = cc.step(design, ctrl, inputs)
         t2 = perf()
-        truth = plant_model.truth(params, state, plat.heave_m, tilt.angle_rad)
+        truth = plant_model.truth(params, state, plat.heave_m, tilt.angle_rad, tilt.surge_m)
         previous_u = u_applied
         u_applied = out.u
         if sink is not None:

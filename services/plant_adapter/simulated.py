@@ -137,7 +137,7 @@ class Plant:
     # -- one period -------------------------------------------------------------------------
     def sense_and_publish(self, k: int, t: float, plat: PlatformState):
         meas = sense_period(self.setup, self.noise, t, self.state, self.u_applied, self.lhv_open,
-                            plat.heave, plat.heave_accel, tuple(plat.leg_length), codec.tilt_of(plat))
+                            plat.heave, plat.heave_accel, tuple(plat.leg_length), codec.deck_of(plat))
         self.meas_pub.put(codec.plant_measurement(self.svc.header(t, k, "plant/measurement"), meas, str(self.safety.arm)))
         for ev in sensor_fault_events(self.noise.faults, t):  # after the measurement: never in its way
             self.svc.event(ev.kind, ev.detail, t)
@@ -170,7 +170,8 @@ class Plant:
     def publish_period(self, p: "DecidedPeriod") -> None:
         """plant/state k (truth at t, before the step), the crane's scene, the state machine's events."""
         plat, out = p.platform, p.out
-        truth = plant_model.truth(self.setup.plant_packed, p.state_before, plat.heave, codec.tilt_of(plat).angle_rad)
+        deck = codec.deck_of(plat)
+        truth = plant_model.truth(self.setup.plant_packed, p.state_before, plat.heave, deck.angle_rad, deck.surge_m)
         self.state_pub.put(codec.plant_state(self.svc.header(p.t, p.k, "plant/state"), truth, out.u_applied,
                                              (plat.heave, plat.heave_rate, plat.heave_accel),
                                              str(out.arm_state), out.load_holding_open))
@@ -183,7 +184,7 @@ class Plant:
         """The plant over [t, t + dt] with the decided valve command (after the transport delay)."""
         self.state = advance_plant(self.setup, p.state_before, p.previous_u, p.out.u_applied,
                                    p.out.load_holding_open, p.platform.heave_accel, plat_next.heave_accel,
-                                   self.delay_steps, codec.tilt_of(p.platform), codec.tilt_of(plat_next))
+                                   self.delay_steps, codec.deck_of(p.platform), codec.deck_of(plat_next))
 
     def operator_only(self, t: float) -> None:
         """Apply queued operator requests between runs (no command, no plant step)."""
@@ -399,7 +400,7 @@ class PeriodRest(NamedTuple):
     k: int
     t: float
     platform: PlatformState
-    tilt: plant_model.DeckTilt
+    tilt: plant_model.DeckMotion
     out: safety.SafetyOutput
     events: list
     answer_ns: int  # when the answer to measurement k - 1 arrived (0: none before boundary k)
@@ -513,8 +514,8 @@ class RealTimePlant:
             first = plat_prev if plat_prev is not None else plat
             plant.state = advance_plant(self.svc.setup, plant.state, u_before, plant.u_applied,
                                         lhv_before if switch == self.substeps else plant.lhv_open,
-                                        first.heave_accel, plat.heave_accel, switch, codec.tilt_of(first), codec.tilt_of(plat))
-        tilt = codec.tilt_of(plat)
+                                        first.heave_accel, plat.heave_accel, switch, codec.deck_of(first), codec.deck_of(plat))
+        tilt = codec.deck_of(plat)
         meas = sense_period(svc.setup, plant.noise, t, plant.state, plant.u_applied, plant.lhv_open,
                             plat.heave, plat.heave_accel, tuple(plat.leg_length), tilt)
         publish_ns = time.time_ns()
@@ -529,7 +530,7 @@ class RealTimePlant:
         """What period k publishes besides its measurement: plant/state k, the scene, events, plant/timing k."""
         plant, svc = self.plant, self.svc
         k, t, plat, tilt, out, events, answer_ns, received, wake_late_s = rest
-        truth = plant_model.truth(svc.setup.plant_packed, plant.state, plat.heave, tilt.angle_rad)
+        truth = plant_model.truth(svc.setup.plant_packed, plant.state, plat.heave, tilt.angle_rad, tilt.surge_m)
         plant.state_pub.put(codec.plant_state(svc.header(t, k, "plant/state"), truth, plant.u_applied,
                                               (plat.heave, plat.heave_rate, plat.heave_accel),
                                               str(out.arm_state), out.load_holding_open))

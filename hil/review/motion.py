@@ -1,0 +1,68 @@
+"""Motion-compensation efficiency for any deck motion, in W's x-z plane (the crane's plane).
+
+    D(t) = R_WL(t) (x_ref,L(t) + r0) - r0 + p(t) - x_ref,W(t)
+
+is the tool-point deviation the deck's motion would cause if the joints followed the reference in the
+deck frame only (an uncompensated crane: x_ref,L takes the reference's coordinates in L), R_WL the deck's
+in-plane rotation by phi = -pitch, p = [surge, heave] (docs/conventions.md, "Frames"). With e = tool - x_ref,W:
+
+    efficiency = 1 - RMS(|e|) / RMS(|D|),
+
+and per axis (horizontal, vertical) only where that axis's RMS(D) is at least 1 mm, else its residual in
+mm. For pure heave D = [0, heave], so the vertical part is the heave-compensation efficiency.
+
+A planar crane cannot act out of its plane: the tool's displacement along the platform's y (sway, and what
+roll and yaw turn out of the plane, by the full rigid transform of pose.py) is reported apart, as RMS.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MIN_AXIS_DEVIATION_M = 1.0e-3  # below this RMS(D) an axis's efficiency means nothing: its residual instead
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
+
+
+def deck_deviation(x_ref_w: np.ndarray, deck_pose: np.ndarray, base_offset_m: tuple[float, float]) -> np.ndarray:
+    """D (n, 2) of the reference x_ref_w (n, 2 or 2) held in W on a deck at deck_pose (n, 6, pose.py order)."""
+    phi = -deck_pose[:, 4]
+    c, s = np.cos(phi), np.sin(phi)
+    r0 = np.asarray(base_offset_m, dtype=float)
+    ref = np.broadcast_to(np.asarray(x_ref_w, dtype=float), (len(phi), 2))
+    a0, a1 = ref[:, 0] + r0[0], ref[:, 1] + r0[1]
+    d0 = (c * a0 - s * a1) - r0[0] + deck_pose[:, 0] - ref[:, 0]
+    d1 = (s * a0 + c * a1) - r0[1] + deck_pose[:, 2] - ref[:, 1]
+    return np.column_stack([d0, d1])
+
+
+def out_of_plane_m(tool_local_m: np.ndarray, deck_pose: np.ndarray, base_offset_m: tuple[float, float]) -> np.ndarray:
+    """The tool point's displacement out of the crane's plane (the platform's y, m): P_B = p + R_BP (tool_L + r0)."""
+    roll, pitch, yaw = deck_pose[:, 3], deck_pose[:, 4], deck_pose[:, 5]
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    ax = tool_local_m[:, 0] + base_offset_m[0]  # the crane's plane is the deck's x-z plane: a_y = 0
+    az = tool_local_m[:, 1] + base_offset_m[1]
+    return deck_pose[:, 1] + sy * cp * ax + (sy * sp * cr - cy * sr) * az  # row y of Rz Ry Rx
+
+
+def motion_metrics(tool_global_m: np.ndarray, tool_local_m: np.ndarray, x_ref_w: np.ndarray, deck_pose: np.ndarray,
+                   base_offset_m: tuple[float, float]) -> dict:
+    """The C_motion_* metrics over the rows given (the caller picks the window)."""
+    d = deck_deviation(x_ref_w, deck_pose, base_offset_m)
+    e = tool_global_m - np.broadcast_to(np.asarray(x_ref_w, dtype=float), tool_global_m.shape)
+    d_rms = _rms(np.linalg.norm(d, axis=1))
+    out: dict = {
+        "C_motion_efficiency": 1.0 - _rms(np.linalg.norm(e, axis=1)) / d_rms if d_rms > 0.0 else None,
+        "C_motion_deviation_rms_m": d_rms,
+    }
+    for axis, name in ((0, "horizontal"), (1, "vertical")):
+        d_axis, e_axis = _rms(d[:, axis]), _rms(e[:, axis])
+        out[f"C_motion_efficiency_{name}"] = 1.0 - e_axis / d_axis if d_axis >= MIN_AXIS_DEVIATION_M else None
+        out[f"C_motion_residual_{name}_mm"] = 1000.0 * e_axis
+        out[f"C_motion_deviation_{name}_rms_m"] = d_axis
+    y = out_of_plane_m(tool_local_m, deck_pose, base_offset_m)
+    out["C_motion_out_of_plane_rms_mm"] = 1000.0 * _rms(y) if not math.isnan(_rms(y)) else None
+    return out
