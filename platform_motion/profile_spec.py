@@ -9,11 +9,11 @@ A spec is one flat table; ``kind`` says which of the other keys apply::
     seed = 7
     ramp_s = 5.0          # platform time, s
     duration_s = 600.0    # platform time, s (absent: until cancelled)
-    tilt = { frequency_hz = 0.1, pitch_amplitude_rad = 0.035 }   # optional: roll/pitch sines
+    tilt = { frequency_hz = 0.1, pitch_amplitude_rad = 0.035 }   # optional: roll/pitch/surge sines
 
-``tilt`` (sine, multisine and the seas) adds deck rotation to the heave: roll and pitch sines
-of one frequency, faded in and out with the heave's ``ramp_s`` (``TiltedSine``). Its
-frequency is full scale like the sea's; angles are the same at every scale.
+``tilt`` (sine, multisine and the seas) adds deck rotation and surge to the heave: roll, pitch and
+surge sines of one frequency, faded in and out with the heave's ``ramp_s`` (``TiltedSine``). Its
+frequency and surge amplitude are full scale like the sea's; angles are the same at every scale.
 
 Keys of the sea (``amplitude_m``, ``frequency_hz``, ``components``, ``hs_m``, ``tp_s``,
 the RAO's frequencies and periods, a record's times and heave) describe the full-scale
@@ -103,13 +103,15 @@ class RaoSpec:
 
 @dataclass(frozen=True)
 class TiltSpec:
-    """Roll and pitch sines added to a heave profile (full-scale frequency; angles at any scale)."""
+    """Roll, pitch and surge sines added to a heave profile (full-scale frequency and surge; angles at any scale)."""
 
     frequency_hz: float = field(metadata={"min": 1e-4, "unit": "Hz"})
     roll_amplitude_rad: float = field(default=0.0, metadata={"min": 0.0, "unit": "rad"})
     pitch_amplitude_rad: float = field(default=0.0, metadata={"min": 0.0, "unit": "rad"})
     roll_phase_rad: float = field(default=0.0, metadata={"unit": "rad"})
     pitch_phase_rad: float = field(default=0.0, metadata={"unit": "rad"})
+    surge_amplitude_m: float = field(default=0.0, metadata={"min": 0.0, "unit": "m"})  # full scale like the sea's
+    surge_phase_rad: float = field(default=0.0, metadata={"unit": "rad"})
 
 
 _COMMON = frozenset(("kind", "seed", "ramp_s", "duration_s", "scale"))
@@ -200,7 +202,8 @@ def build_profile(
     if tilt is None:
         return heave
     return TiltedSine(heave, tilt.frequency_hz * math.sqrt(spec.scale), tilt.roll_amplitude_rad,
-                      tilt.pitch_amplitude_rad, tilt.roll_phase_rad, tilt.pitch_phase_rad, ramp_s=spec.ramp_s)
+                      tilt.pitch_amplitude_rad, tilt.roll_phase_rad, tilt.pitch_phase_rad,
+                      tilt.surge_amplitude_m / spec.scale, tilt.surge_phase_rad, ramp_s=spec.ramp_s)
 
 
 def _build_motion(spec: ProfileSpec, base_dir: str | Path, mcap_loader: McapLoader | None) -> HeaveProfile:

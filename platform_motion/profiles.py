@@ -331,10 +331,10 @@ class MultiSineHeave:
 
 @dataclass(frozen=True)
 class TiltedSine:
-    """A heave profile plus roll and pitch sines: ``roll_amplitude_rad sin(2 pi f t + roll_phase_rad)``,
-    the same for pitch, faded in and out over ``ramp_s`` like ``SineHeave`` (a ``PoseProfile``).
+    """A heave profile plus roll, pitch and surge sines: ``roll_amplitude_rad sin(2 pi f t + roll_phase_rad)``,
+    the same for pitch and surge (m), faded in and out over ``ramp_s`` like ``SineHeave`` (a ``PoseProfile``).
 
-    The deck-rotation case of the simulated plant (it feels pitch in the crane's plane, roll out of it).
+    The moving-base case of the simulated plant (it feels pitch and surge in the crane's plane, roll out of it).
     """
 
     heave: HeaveProfile
@@ -343,6 +343,8 @@ class TiltedSine:
     pitch_amplitude_rad: float = 0.0
     roll_phase_rad: float = 0.0
     pitch_phase_rad: float = 0.0
+    surge_amplitude_m: float = 0.0
+    surge_phase_rad: float = 0.0
     _: KW_ONLY
     ramp_s: float
 
@@ -372,8 +374,10 @@ class TiltedSine:
         r, rd, rdd = self._angle(t_s, self.roll_amplitude_rad, self.roll_phase_rad)
         p, pd, pdd = self._angle(t_s, self.pitch_amplitude_rad, self.pitch_phase_rad)
         pose, vel, acc = h.pose, h.velocity, h.acceleration
+        x, xd, xdd = self._angle(t_s, self.surge_amplitude_m, self.surge_phase_rad)  # the same window, in m
+        x, xd, xdd = pose.x_m + x, vel.x_mps + xd, acc.x_mps2 + xdd
         return PoseSample(
-            Pose(pose.x_m, pose.y_m, pose.z_m, r, p, pose.yaw_rad),
-            PoseVelocity(vel.x_mps, vel.y_mps, vel.z_mps, rd, pd, vel.yaw_radps),
-            PoseAcceleration(acc.x_mps2, acc.y_mps2, acc.z_mps2, rdd, pdd, acc.yaw_radps2),
+            Pose(x, pose.y_m, pose.z_m, r, p, pose.yaw_rad),
+            PoseVelocity(xd, vel.y_mps, vel.z_mps, rd, pd, vel.yaw_radps),
+            PoseAcceleration(xdd, acc.y_mps2, acc.z_mps2, rdd, pdd, acc.yaw_radps2),
         )
