@@ -148,45 +148,114 @@ def test_locked_crane_on_a_rolling_deck_swings_the_payload_as_the_analytic_pendu
     assert np.max(np.abs(x[dyn.Q:dyn.Q + 3] - Q0)) < 1e-4  # the shut valves held the crane on the deck
 
 
-def test_truth_tool_global_follows_the_deck_rotation(params, rig):
-    """global = R(phi) (local + r0) - r0 + [0, heave]; its phi-derivative is J (global - centre), and along a
-    simulated trajectory its second time difference is the kernel's tool acceleration + joint 1's + heave."""
+def rigid_w(point_deck, surge_m: float, heave_m: float, pitch_rad: float, r0) -> np.ndarray:
+    """A point fixed on the deck (deck axes, from joint 1) in W's x-z plane, by composing pose.py's rigid
+    transforms in 3-D: p_B = [x, 0, z] + R_BP [point + r0] (W: joint 1 at the neutral pose). Independent of the
+    plant's planar formula."""
+    r = np.array(pm.rotation_matrix(0.0, pitch_rad, 0.0))
+    a = np.array([point_deck[0] + r0[0], 0.0, point_deck[1] + r0[1]])
+    w = np.array([surge_m, 0.0, heave_m]) + r @ a - np.array([r0[0], 0.0, r0[1]])
+    return np.array([w[0], w[2]])
+
+
+class SeaMotion:
+    """Pitch, surge and heave sines of different frequencies: the deck's whole in-plane motion. The pitch is large
+    (0.2 rad, beyond the platform's envelope: a test of the equations) so the centripetal term, phi_dot^2 against
+    phi_ddot ~ the amplitude in rad, stands out of the tolerances."""
+
+    pitch, wp = 0.2, 2.0 * math.pi * 0.5
+    surge, ws = 0.05, 2.0 * math.pi * 0.7
+    heave, wh = 0.05, 2.0 * math.pi * 0.6
+
+    def pose(self, t):  # surge, heave, pitch
+        return self.surge * math.sin(self.ws * t), self.heave * math.sin(self.wh * t), self.pitch * math.sin(self.wp * t)
+
+    def deck(self, t) -> tuple[DeckMotion, float]:
+        """What the plant is given (phi = -pitch), and the heave acceleration."""
+        p, wp = self.pitch, self.wp
+        deck = deck_motion(0.0, p * math.sin(wp * t), p * wp * math.cos(wp * t), -p * wp * wp * math.sin(wp * t),
+                           self.surge * math.sin(self.ws * t), -self.surge * self.ws ** 2 * math.sin(self.ws * t))
+        return deck, -self.heave * self.wh ** 2 * math.sin(self.wh * t)
+
+
+def second_difference(f, t, h=1e-3):
+    return (f(t + h) - 2.0 * f(t) + f(t - h)) / (h * h)
+
+
+def test_truth_tool_global_is_the_composed_rigid_transform_and_its_acceleration_the_kernels(params, rig):
+    """tool_global against the same motion built by composing rigid transforms (surge, heave, pitch about the
+    platform's centre, r0 != 0), and along a simulated trajectory (valves open, everything moving) its second
+    time difference against the kernel's tool acceleration plus joint 1's, the latter differentiated numerically
+    from the rigid transforms: a wrong sign or a missing centripetal, lever or surge term fails it."""
     r0 = np.array(rig.geometry.base_offset_m)
     assert np.linalg.norm(r0) > 0.0
     st = initial_state(params, Q0 + (0.05,))
-    phi, heave, h = 0.03, 0.1, 1e-6
-    g = lambda a: np.array(truth(params, st, heave, a).tool_global)  # noqa: E731
-    centre = -r0 + np.array([0.0, heave])  # the rotation centre in W
-    np.testing.assert_allclose((g(phi + h) - g(phi - h)) / (2 * h), J90 @ (g(phi) - centre), rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(np.linalg.norm(g(phi) - centre), np.linalg.norm(g(0.0) - centre), rtol=1e-14)
+    local = np.array(truth(params, st, 0.0).tool_local)
+    for surge, heave, pitch in ((0.0, 0.0, 0.0), (0.07, -0.1, 0.03), (-0.12, 0.2, -0.06)):
+        tr = truth(params, st, heave, -pitch, surge)
+        np.testing.assert_allclose(tr.tool_global, rigid_w(local, surge, heave, pitch, r0), rtol=0, atol=1e-14)
 
-    # along a trajectory: deck pitching and heaving, valves open with a spool command, so everything moves
-    amp, w, za = 0.05, 2.0 * math.pi * 0.7, 0.1
-
-    def motion(t):
-        s, c = math.sin(w * t), math.cos(w * t)
-        return DeckMotion(amp * s, amp * w * c, -amp * w * w * s), za * s, -za * w * w * s
-
+    sea = SeaMotion()
+    joint1 = lambda t: rigid_w((0.0, 0.0), *sea.pose(t), r0)  # noqa: E731
     x = st.x.copy()
     u = np.array([0.2, -0.1, 0.1])
     n = 400
     pos, acc = [], []
     for k in range(n):
         t = k * DT
-        tl, z, zdd = motion(t)
+        deck, zdd = sea.deck(t)
         a = np.empty(2)
-        dyn.accelerations_moving(x, u, True, base_vector(zdd, tl), params, a)
-        rr = rotation(tl.angle_rad)
-        a_b = tl.accel_radps2 * J90 @ rr @ r0 - tl.rate_radps**2 * rr @ r0
-        acc.append(a + a_b + np.array([0.0, zdd]))
-        pos.append(truth(params, st.__class__(t, x), z, tl.angle_rad).tool_global)
-        tl1, _z1, zdd1 = motion(t + DT)
-        dyn.advance_moving(x, u, True, base_vector(zdd, tl), base_vector(zdd1, tl1), params, DT, 1)
+        dyn.accelerations_moving(x, u, True, base_vector(zdd, deck), params, a)
+        acc.append(a + second_difference(joint1, t))
+        surge, heave, _pitch = sea.pose(t)
+        pos.append(truth(params, st.__class__(t, x), heave, deck.angle_rad, surge).tool_global)
+        deck1, zdd1 = sea.deck(t + DT)
+        dyn.advance_moving(x, u, True, base_vector(zdd, deck), base_vector(zdd1, deck1), params, DT, 1)
     pos, acc = np.array(pos), np.array(acc)
     fd = (pos[2:] - 2 * pos[1:-1] + pos[:-2]) / DT**2
     scale = np.max(np.abs(acc[1:-1]))
     assert scale > 0.1
     assert np.max(np.abs(fd - acc[1:-1])) < 0.02 * scale
+
+
+def test_locked_crane_on_a_pitching_surging_heaving_deck_swings_the_payload_as_a_pendulum_on_the_rigid_motion(params, rig):
+    """Valves shut (the crane rides the deck, up to the oil), the deck pitches about the platform's centre with
+    joint 1 at r0, surges and heaves: the plant's q4 follows eq. (24) driven by P's absolute acceleration, the
+    second time difference of P carried by the composed rigid transforms (no formula of the plant's)."""
+    r0 = np.array(rig.geometry.base_offset_m)
+    sea = SeaMotion()
+    x = initial_state(params, Q0 + (0.0,)).x.copy()
+    p_l = np.array(truth(params, initial_state(params, Q0 + (0.0,)), 0.0).tool_local)
+    pl = rig.payload
+    mass = pl.mass_kg * 1.0  # PlantParams(rig): no perturbation
+    jp = pl.inertia_com_kgm2 + mass * pl.com_distance_m**2
+    mlc = mass * pl.com_distance_m
+    tool = lambda t: rigid_w(p_l, *sea.pose(t), r0)  # noqa: E731
+
+    def pendulum(t, s):
+        a = second_difference(tool, t)
+        q4, w4 = s
+        return np.array([w4, -(pl.damping_Nms * w4 + mlc * ((dyn.GRAVITY_MPS2 + a[1]) * math.sin(q4)
+                                                           + a[0] * math.cos(q4))) / jp])
+
+    ref = np.zeros(2)
+    q4_plant, q4_ref = [], []
+    for n in range(int(4.0 / DT)):
+        t = n * DT
+        d0, z0 = sea.deck(t)
+        d1, z1 = sea.deck(t + DT)
+        dyn.advance_moving(x, np.zeros(3), False, base_vector(z0, d0), base_vector(z1, d1), params, DT, 1)
+        k1 = pendulum(t, ref)
+        k2 = pendulum(t + DT / 2, ref + DT / 2 * k1)
+        k3 = pendulum(t + DT / 2, ref + DT / 2 * k2)
+        k4 = pendulum(t + DT, ref + DT * k3)
+        ref = ref + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        q4_plant.append(x[dyn.Q + 3])
+        q4_ref.append(ref[0])
+    q4_plant, q4_ref = np.array(q4_plant), np.array(q4_ref)
+    assert np.max(np.abs(q4_ref)) > math.radians(3.0)  # surge and pitch swing it hard
+    assert np.max(np.abs(q4_plant - q4_ref)) < 0.02 * np.max(np.abs(q4_ref))
+    assert np.max(np.abs(x[dyn.Q:dyn.Q + 3] - Q0)) < 1e-3  # the shut valves held the crane on the deck
 
 
 def test_imu_feels_the_absolute_motion_on_a_tilted_deck(params):
