@@ -1,10 +1,10 @@
-"""The simulated plant on a moving deck: heave plus the deck's rotation in the crane's plane (pitch).
+"""The simulated plant on a moving deck: heave, surge (the platform's x) and the deck's rotation in the crane's
+plane (pitch), and the controller that holds the tool point in W against all three.
 
-Frames (docs/conventions.md): phi = -pitch turns the deck in the crane's plane about the platform's
-rotation centre, joint 1 at r0 = geometry.base_offset_m from it; q1..q3 are deck-relative, q4 is the
-payload's absolute angle from the gravity vertical.
-"""
-from __future__ import annotations
+Frames (docs/conventions.md): phi = -pitch turns the deck in the crane's plane about the platform's rotation centre,
+joint 1 at r0 = geometry.base_offset_m from it; q1..q3 are deck-relative, q4 is the payload's absolute angle from
+the gravity vertical.
+"""from __future__ import annotations
 
 import dataclasses
 import math
@@ -24,9 +24,8 @@ from hil.plant.model import (
     truth,
 )
 from hil.plant.params import load_rig
-from hil.scenario.build import build
 from hil.scenario.schema import load_scenario
-from hil.sim import loop as sim
+from hil.sim.session import simulate
 
 Q0 = (math.radians(60.0), math.radians(60.0), 0.2)
 DT = 5.0e-4
@@ -272,36 +271,13 @@ def test_imu_feels_the_absolute_motion_on_a_tilted_deck(params):
     assert f_roll[1] == pytest.approx(dyn.GRAVITY_MPS2 * math.cos(0.1), rel=1e-6)  # roll: in-plane g cos(roll)
 
 
-class Collect:
-    def __init__(self):
-        self.rows = []
-
-    def period(self, p: sim.Period) -> None:
-        self.rows.append((p.t_s, p.platform.heave_m, *p.truth.tool_global, p.truth.q[3]))
-
-
-def run_pitched(pitch_deg: float, duration_s: float = 40.0):
-    setup = build(load_scenario("paper-c", [f"duration_s={duration_s}"]))
-    profile = pm.TiltedSine(setup.profile, 0.1, pitch_amplitude_rad=math.radians(pitch_deg), ramp_s=5.0)
-    setup = dataclasses.replace(setup, profile=profile)
-    sink = Collect()
-    sim.run(setup, sink)
-    rows = np.array(sink.rows)
-    late = rows[:, 0] >= 10.0
-    target = np.array(setup.scenario.task.point_m)
-    dev = rows[late, 2:4] - target
-    rms = lambda v: float(np.sqrt(np.mean(v**2)))  # noqa: E731
-    return {"C_efficiency": 1.0 - rms(dev[:, 1]) / rms(rows[late, 1]), "vertical_rms_m": rms(dev[:, 1]),
-            "horizontal_rms_m": rms(dev[:, 0]), "q4_peak_deg": float(np.degrees(np.max(np.abs(rows[late, 4]))))}
-
-
-def test_paper_c_with_2_deg_pitch_at_0p1_hz_still_holds_the_tool_point():
-    """The controller compensates heave only: pitch 2 deg at 0.1 Hz turns the tool point about the platform's
-    centre (~R * phi), which it does not see. Reported numbers (docs/conventions.md); the hold still works."""
-    level = run_pitched(0.0)
-    pitched = run_pitched(2.0)
-    print("level", level, "pitched", pitched)
-    assert level["C_efficiency"] > 0.9
-    assert 0.0 < pitched["C_efficiency"] < level["C_efficiency"]
-    assert pitched["vertical_rms_m"] < 0.06 and pitched["horizontal_rms_m"] < 0.06  # held, not drifting off
-    assert pitched["q4_peak_deg"] < 5.0
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_paper_c_with_2_deg_pitch_at_0p1_hz_holds_the_tool_point_in_w(seed):
+    """The shipped paper-c-pitch (noise on, the 10 % plant/model mismatch kept): the controller maps the held
+    point into the deck frame through heave and pitch each period, so the motion-compensation efficiency is
+    >= 99 % (0.999 on seeds 1-4; 0.72 when it compensated heave only, docs/results.md)."""
+    m = simulate(load_scenario("paper-c-pitch", [f"seed={seed}"]), None).metrics
+    assert m["C_motion_deviation_horizontal_rms_m"] > 0.02  # the pitch alone would move the tool ~28 mm RMS
+    assert m["C_motion_efficiency"] >= 0.99
+    assert m["C_motion_efficiency_horizontal"] >= 0.99 and m["C_motion_efficiency_vertical"] >= 0.99
+    assert m["C_q4_peak_deg"] < 0.5

@@ -20,7 +20,7 @@ def test_the_six_paper_scenarios_are_shipped():
 @pytest.mark.parametrize("name", shipped_scenarios())
 def test_every_shipped_scenario_smoke_runs(name):
     setup = build(load_scenario(name, ["duration_s=0.25", "events=[]"]))  # its events: the test below
-    collector = SeriesCollector(100)
+    collector = SeriesCollector(100, setup.plant.rig.geometry.base_offset_m)
     result = run(setup, collector)
     assert result.periods == 50
     series = collector.series()
@@ -34,10 +34,10 @@ def test_every_shipped_scenario_with_events_builds_and_plays_them_or_says_why_no
     needs_processes = [ev for ev in loaded.scenario.events if ev.kind in ("stream_fault", "kill")]
     if needs_processes:
         with pytest.raises(ConfigError, match=r"need the services as processes.*hil run"):
-            run(setup, SeriesCollector(10))
+            run(setup, SeriesCollector(10, setup.plant.rig.geometry.base_offset_m))
     else:
         short = build(load_scenario(name, [f"duration_s={max(ev.at_s for ev in loaded.scenario.events) + 0.05}"]))
-        collector = SeriesCollector(int(short.scenario.duration_s * 200) + 2)
+        collector = SeriesCollector(int(short.scenario.duration_s * 200) + 2, short.plant.rig.geometry.base_offset_m)
         run(short, collector)
         assert all(math.isfinite(v) for v in collector.series().q.ravel())
 
@@ -143,7 +143,7 @@ def test_plant_and_controller_share_the_nominal_rig_and_differ_only_where_a_scen
     def held_error_m(setup) -> float:
         """How far the true tool point ends from the target the controller holds (it measures through its model)."""
         n = int(round(setup.scenario.duration_s / setup.control_dt_s))
-        collector = SeriesCollector(n + 1)
+        collector = SeriesCollector(n + 1, setup.plant.rig.geometry.base_offset_m)
         run(setup, collector)
         return math.dist(collector.series().tool_global_m[-1], setup.scenario.task.point_m)
 

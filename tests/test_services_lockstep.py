@@ -81,6 +81,24 @@ def test_lockstep_is_deterministic_and_equals_hil_sim(tmp_path):
     assert set(status["lost"]) == {0} and set(status["dropped"]) == {0}
 
 
+def test_lockstep_plays_a_pitching_surging_deck_as_hil_sim(tmp_path):
+    """The deck's whole in-plane motion through the services (platform/state carries the pose, the adapter's plant
+    feels it, the controller measures it from the legs): the same numbers as `hil sim`'s compiled loop."""
+    short = ["--set", "duration_s=2.0"]
+    code, out, err = run_hil("run", "paper-c-pitch-surge", "--mode", "lockstep", "--out", str(tmp_path / "run.mcap"),
+                             *short)
+    assert code == 0, out + err
+    code, out, err = run_hil("sim", "paper-c-pitch-surge", "--out", str(tmp_path / "sim.mcap"), "--quiet", *short)
+    assert code == 0, out + err
+    for stream in DATA_FIELDS:
+        a, sim = fields(tmp_path / "run.mcap", stream), fields(tmp_path / "sim.mcap", stream)
+        assert list(a["header.seq"]) == list(range(400))
+        for name in a:
+            if name == "header.seq" or stream == "plant/measurement" and name == "arm_state":
+                continue
+            assert np.array_equal(a[name], sim[name]), f"{stream}.{name} differs from hil sim"
+
+
 @pytest.mark.parametrize("link", ["peer", "mesh"])
 def test_peer_links_give_the_same_numbers_as_hil_sim(tmp_path, link):
     code, out, err = run_hil("run", "paper-c", "--mode", "lockstep", "--loop-link", link,

@@ -18,14 +18,15 @@ from hil.sim.session import simulate
 
 
 def python_series(setup):
-    collector = SeriesCollector(int(round(setup.scenario.duration_s / setup.control_dt_s)) + 1)
+    collector = SeriesCollector(int(round(setup.scenario.duration_s / setup.control_dt_s)) + 1,
+                                setup.plant.rig.geometry.base_offset_m)
     sim.run(setup, collector)
     return collector.series()
 
 
 def assert_same_series(a, b):
     for f in dataclasses.fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
+        x, y = np.asarray(getattr(a, f.name)), np.asarray(getattr(b, f.name))
         assert x.shape == y.shape and np.array_equal(x, y), f"{f.name} differs by {np.max(np.abs(x - y))}"
 
 
@@ -36,6 +37,7 @@ def assert_same_series(a, b):
     ("paper-c", ["duration_s=3", "controller.swing_damping='paper'", "controller.kd=0.3"]),
     ("paper-c-irregular", ["duration_s=3"]),  # a spec profile (multisine sea)
     ("paper-c", ["duration_s=3", "plant.sensor_noise=false"]),
+    ("paper-c-pitch-surge", ["duration_s=3"]),  # the deck's whole in-plane motion, measured from the legs
 ])
 def test_compiled_loop_gives_the_python_loops_series_bit_for_bit(name, overrides):
     setup = build(load_scenario(name, overrides))
@@ -80,7 +82,7 @@ def test_metrics_only_simulate_uses_the_compiled_loop_and_gives_the_python_loops
 def test_platform_states_are_platform_state_at_at_every_instant():
     setup = build(load_scenario("paper-c-sea-change"))  # a schedule: the 1:10 sea injected, a stop
     tilted = pm.TiltedSine(pm.SineHeave(0.1, 0.2, ramp_in_s=1.0), 0.3, roll_amplitude_rad=0.02,
-                           pitch_amplitude_rad=0.03, ramp_s=1.0)
+                           pitch_amplitude_rad=0.03, surge_amplitude_m=0.05, ramp_s=1.0)
     times = [k * 0.005 + 0.005 for k in range(0, 8000, 7)]
     for profile in (setup.profile, tilted, pm.SineHeave(0.15, 0.2, ramp_in_s=5.0)):
         states = pm.platform_states(profile, setup.platform_geometry, times)
@@ -90,6 +92,8 @@ def test_platform_states_are_platform_state_at_at_every_instant():
                 (s.heave_m, s.heave_rate_mps, s.heave_accel_mps2)
             assert (states.roll_rad[i], states.pitch_rad[i], states.pitch_rate_radps[i], states.pitch_accel_radps2[i]) \
                 == (s.pose.roll_rad, s.pose.pitch_rad, s.velocity.pitch_radps, s.acceleration.pitch_radps2)
+            assert (states.surge_m[i], states.surge_rate_mps[i], states.surge_accel_mps2[i], states.sway_m[i],
+                    states.yaw_rad[i]) == (s.pose.x_m, s.velocity.x_mps, s.acceleration.x_mps2, s.pose.y_m, s.pose.yaw_rad)
             assert tuple(states.leg_lengths_m[i].tolist()) == s.leg_lengths_m
             assert states.state(i) == s
 
