@@ -110,10 +110,12 @@ def fig11(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] |
                      label=f"heave, {names[id(s)]}")
         axes[0].plot(t, deviation, color=color, lw=1.4, label=f"tool global vertical - target, {_label(s, names)}")
         axes[1].plot(t, 1e3 * deviation, color=color, lw=1.1, label=f"tool global vertical - target, {names[id(s)]}")
+        horizontal = s.series.tool_global_m[:, 0] - s.scenario.task.point_m[0]  # what pitch and surge move
+        axes[1].plot(t, 1e3 * horizontal, color=color, lw=0.9, ls="--", label=f"... horizontal, {names[id(s)]}")
         axes[2].plot(t, np.degrees(s.series.q[:, 3]), color="black" if len(sessions) == 1 else color, lw=1.1,
                      label=f"q4, {names[id(s)]}")
     axes[0].set_ylabel("vertical [m]")
-    axes[1].set_ylabel("tool vertical error [mm]")
+    axes[1].set_ylabel("tool error in W [mm]")
     axes[2].set_ylabel("pendulum angle q4 [deg]")
     axes[2].set_xlabel("session time [s]" + _mark_session(axes, sessions))
     for ax in axes:
