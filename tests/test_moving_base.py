@@ -4,7 +4,8 @@ plane (pitch), and the controller that holds the tool point in W against all thr
 Frames (docs/conventions.md): phi = -pitch turns the deck in the crane's plane about the platform's rotation centre,
 joint 1 at r0 = geometry.base_offset_m from it; q1..q3 are deck-relative, q4 is the payload's absolute angle from
 the gravity vertical.
-"""from __future__ import annotations
+"""
+from __future__ import annotations
 
 import dataclasses
 import math
@@ -281,3 +282,22 @@ def test_paper_c_with_2_deg_pitch_at_0p1_hz_holds_the_tool_point_in_w(seed):
     assert m["C_motion_efficiency"] >= 0.99
     assert m["C_motion_efficiency_horizontal"] >= 0.99 and m["C_motion_efficiency_vertical"] >= 0.99
     assert m["C_q4_peak_deg"] < 0.5
+
+
+def test_the_controllers_leg_feedback_gives_back_the_pose_the_legs_were_made_from():
+    """hil.sim.leg_feedback against the inverse kinematics (round trip) and against platform_motion's own forward
+    kinematics, from a guess off by centimetres and degrees; bad feedback is a clear error."""
+    from hil.sim.leg_feedback import pose_from_leg_lengths
+
+    g = pm.EM1500_GEOMETRY
+    for pose in (pm.Pose(0.05, -0.02, 0.1, 0.01, -0.03, 0.02), pm.Pose(-0.1, 0.0, -0.2, 0.0, 0.06, 0.0)):
+        legs = pm.leg_lengths(g, pose)
+        guess = pm.Pose(pose.x_m + 0.02, pose.y_m - 0.01, pose.z_m + 0.03, pose.roll_rad + 0.01,
+                        pose.pitch_rad - 0.02, pose.yaw_rad)
+        got = pose_from_leg_lengths(g, legs, guess)
+        np.testing.assert_allclose(got.as_tuple(), pose.as_tuple(), rtol=0, atol=1e-10)
+        noisy = [v + 5e-5 * (-1) ** i for i, v in enumerate(legs)]
+        np.testing.assert_allclose(pose_from_leg_lengths(g, noisy, pose).as_tuple(),
+                                   pm.forward_kinematics(g, noisy, guess=pose).as_tuple(), rtol=0, atol=1e-9)
+    with pytest.raises(pm.ForwardKinematicsError, match="no pose"):
+        pose_from_leg_lengths(g, [float("nan")] + list(legs[1:]), pm.Pose())

@@ -3,8 +3,8 @@
 What does not depend on the plant is computed first, per chunk of periods, in Python with the functions
 hil.sim.loop.run calls (the platform's states, the move's reference and planned lean with the setpoints on
 their ticks, the noise of every source drawn from its seeded stream in the order sense() draws it, the
-heave the controller reads from the noisy leg lengths); then one compiled call runs the chunk's periods:
-the sensors (hil.plant.sensors.readings), the controller (crane_controller.controller.step_on, compiled
+deck pose (surge, heave, pitch) the controller reads from the noisy leg lengths); then one compiled call
+runs the chunk's periods: the sensors (hil.plant.sensors.readings), the controller (crane_controller.controller.step_on, compiled
 by hil.sim.compiled_controller), the ground truth and the plant (the RK4 kernel of hil.plant.dynamics), and
 writes every period's record. Metrics only, the records are the series; with a sink (the recording),
 each record becomes hil.sim.loop.run's Period again (tests/test_sim_compiled.py, and the lockstep tests

@@ -25,6 +25,7 @@ from hil.plant.model import LEVEL, DeckMotion, PlantInputs, PlantTruth
 from hil.plant.sensors import Measurement, SensorNoise, sense
 from hil.scenario.build import SessionSetup
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
+from hil.sim.leg_feedback import pose_from_leg_lengths
 
 
 class Period(NamedTuple):
@@ -91,7 +92,7 @@ def sense_period(setup: SessionSetup, noise: SensorNoise, t_s: float, state: pla
 
 
 def platform_deck(plat: pm.PlatformState) -> DeckMotion:
-    """The deck rotation the planar plant feels from a platform state (pitch in plane, roll out of it)."""
+    """The deck motion the planar plant feels from a platform state (pitch and surge in plane, roll out of it)."""
     return plant_model.deck_motion_of_pose(plat.pose, plat.velocity, plat.acceleration)
 
 
@@ -133,11 +134,11 @@ def measured_deck(geometry: pm.StewartGeometry, leg_lengths_m, commanded: pm.Pos
     """(surge, heave, pitch) of the platform from its (noisy) leg-length feedback.
 
     A pure-heave pose has a closed form (the legs' mean); any other is found by the forward kinematics from
-    the commanded pose (Newton, one or two steps for the feedback's noise)."""
+    the commanded pose (hil.sim.leg_feedback)."""
     p = commanded
     if p.x_m == 0.0 and p.y_m == 0.0 and p.roll_rad == 0.0 and p.pitch_rad == 0.0 and p.yaw_rad == 0.0:
         return 0.0, pm.heave_from_leg_lengths(geometry, leg_lengths_m), 0.0
-    pose = pm.forward_kinematics(geometry, leg_lengths_m, guess=p)
+    pose = pose_from_leg_lengths(geometry, leg_lengths_m, p)
     return pose.x_m, pose.z_m, pose.pitch_rad
 
 
@@ -161,7 +162,7 @@ def advance_plant(setup: SessionSetup, state: plant_model.PlantState, previous_u
                   tilt_start: DeckMotion = LEVEL, tilt_end: DeckMotion = LEVEL) -> plant_model.PlantState:
     """The plant over one control period [t, t + dt]: `previous_u` for the delay, then `u_applied`.
 
-    The heave acceleration and the deck's tilt go linearly from their start to their end values."""
+    The heave acceleration and the deck's motion go linearly from their start to their end values."""
     params, dt_p, substeps = setup.plant_packed, setup.plant_dt_s, setup.rig.timing.substeps
     a0, a1 = heave_accel_start_mps2, heave_accel_end_mps2
     if delay_steps:
