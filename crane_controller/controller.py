@@ -109,7 +109,7 @@ class ControllerState(NamedTuple):
     pid: actuator.JointPidState
     swing: swing.SwingState
     pendulum: PendulumEstimate
-    tool_accel_estimate: tuple[float, float]  # planned tool acceleration, lagged like the actuators (local)
+    tool_accel_estimate: tuple[float, float]  # planned tool acceleration in W (vertical less heave), lagged
     last_q: tuple[float, float, float]  # measured joints of the previous step
     started: bool
     friction_N: tuple[float, float, float] = (0.0, 0.0, 0.0)  # nominal friction at the last commanded velocities
@@ -272,7 +272,8 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
     errors = (qr[0] - q[0], qr[1] - q[1], qr[2] - q[2])
     new_pid = actuator.JointPidState(q_ref, integral, errors)
 
-    # The tool's local acceleration as planned (path, swing damping, minus heave), lagged like the
+    # The tool's acceleration as planned in W (path, swing damping: held in W, it feels no more of the deck),
+    # vertical less heave as the observer splits it (its gravity is g + heave accel), lagged like the
     # actuators: differencing the command instead would feed its noise into the estimate.
     planned = (scale * (ref.accel_mps2[0] + sw.accel_mps2), scale * ref.accel_mps2[1] - inp.heave_accel_mps2)
     alpha = dt / (p.accel_filter_s + dt)
