@@ -104,7 +104,7 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
         u=np.asarray(ps["u_applied"][:n]),
         valve_scale=np.asarray(cs["valve_scale"][:n]),
         deck_pose=_deck_pose(rec, keys.topic(session, "platform/state"), t, np.asarray(ps["heave"][:n])),
-        base_offset_m=tuple(float(v) for v in (config.get("plant_truth", {}).get("rig") or config["rig"])["geometry"]["base_offset_m"]),
+        base_offset_m=_base_offset_m(config),
     )
     return series, scenario, config, rec
 
@@ -126,3 +126,11 @@ def _deck_pose(rec, topic: str, t: np.ndarray, heave_m: np.ndarray) -> np.ndarra
         if column is not None:
             pose[:, i] = np.interp(t, tp, column)  # the same instants in a lockstep recording: exact
     return pose
+
+
+def _base_offset_m(config: dict) -> tuple[float, float]:
+    """The plant's r0 from a recording's resolved config; recordings from before the plant felt the deck's turn
+    have none (it was not modelled: joint 1 at the centre)."""
+    geometry = (config.get("plant_truth", {}).get("rig") or config["rig"])["geometry"]
+    r0 = geometry.get("base_offset_m", (0.0, 0.0))
+    return float(r0[0]), float(r0[1])
