@@ -94,6 +94,14 @@ class ControllerInputs(NamedTuple):
     heave_m: float  # platform heave (from leg-length feedback)
     heave_rate_mps: float
     heave_accel_mps2: float
+    # The rest of the deck's in-plane motion (docs/conventions.md, "Frames"): surge along W's horizontal and the
+    # deck angle phi (= -pitch) about the rotation centre, measured like heave; rates and accelerations as given.
+    surge_m: float = 0.0
+    surge_rate_mps: float = 0.0
+    surge_accel_mps2: float = 0.0
+    deck_angle_rad: float = 0.0
+    deck_rate_radps: float = 0.0
+    deck_accel_radps2: float = 0.0
 
 
 class ControllerState(NamedTuple):
@@ -101,7 +109,7 @@ class ControllerState(NamedTuple):
     pid: actuator.JointPidState
     swing: swing.SwingState
     pendulum: PendulumEstimate
-    tool_accel_estimate: tuple[float, float]  # planned tool acceleration, lagged like the actuators (local)
+    tool_accel_estimate: tuple[float, float]  # planned tool acceleration in W (vertical less heave), lagged
     last_q: tuple[float, float, float]  # measured joints of the previous step
     started: bool
     friction_N: tuple[float, float, float] = (0.0, 0.0, 0.0)  # nominal friction at the last commanded velocities
@@ -198,13 +206,22 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
     swing_angle, swing_rate = (pend.q4_rad - lean_angle, pend.rate_radps - lean_rate) if pend.aligned else (0.0, 0.0)
     sw = swing.swing_step(p.swing_damping, design.swing_gain, state.swing, swing_angle, swing_rate, dt)
 
-    # Reference: global path to the local frame (pure heave: subtract the platform's heave).
-    x_ref = (ref.position_m[0] + sw.offset_m, ref.position_m[1] - inp.heave_m)
+    # Reference: the path (and the damping's offset) held in W, mapped into the deck frame L through the
+    # moving base, x_W = R(phi) (x_L + r0) - r0 + p with p = [surge, heave] (docs/conventions.md):
+    # x_L = R^T (x_W - p) + (R^T r0 - r0), written so that a level deck reduces to x_W - p exactly.
+    cp, sp = math.cos(inp.deck_angle_rad), math.sin(inp.deck_angle_rad)
+    r0x, r0y = geom.base_offset_m
+    wx = ref.position_m[0] + sw.offset_m - inp.surge_m
+    wz = ref.position_m[1] - inp.heave_m
+    x_ref = ((cp * wx + sp * wz) + ((cp * r0x + sp * r0y) - r0x), (cp * wz - sp * wx) + ((cp * r0y - sp * r0x) - r0y))
     # The lead covers the spools' lag on what is planned (fast ramps of a move, the damping's
-    # acceleration); heave is tracked without it, which measured better (docs/results.md).
+    # acceleration); the base's motion is tracked without it, which measured better for heave (docs/results.md).
     lead = p.path_lead_s
-    xd_ref = (ref.velocity_mps[0] + sw.velocity_mps + lead * (ref.accel_mps2[0] + sw.accel_mps2),
-              ref.velocity_mps[1] - inp.heave_rate_mps + lead * ref.accel_mps2[1])
+    vx = ref.velocity_mps[0] + sw.velocity_mps + lead * (ref.accel_mps2[0] + sw.accel_mps2) - inp.surge_rate_mps
+    vz = ref.velocity_mps[1] - inp.heave_rate_mps + lead * ref.accel_mps2[1]
+    # v_L = R^T (v_W - p_dot) - phi_dot J (x_L + r0), J the quarter turn: the deck's rotation moves L's points.
+    phid = inp.deck_rate_radps
+    xd_ref = ((cp * vx + sp * vz) + phid * (x_ref[1] + r0y), (cp * vz - sp * vx) - phid * (x_ref[0] + r0x))
 
     jac = kinematics.jacobian(geom, q[0], q[1], q[2])
     x = kinematics.tool_point(geom, q[0], q[1], q[2])
@@ -255,7 +272,8 @@ def step_on(design: ControllerDesign, state: ControllerState, inp: ControllerInp
     errors = (qr[0] - q[0], qr[1] - q[1], qr[2] - q[2])
     new_pid = actuator.JointPidState(q_ref, integral, errors)
 
-    # The tool's local acceleration as planned (path, swing damping, minus heave), lagged like the
+    # The tool's acceleration as planned in W (path, swing damping: held in W, it feels no more of the deck),
+    # vertical less heave as the observer splits it (its gravity is g + heave accel), lagged like the
     # actuators: differencing the command instead would feed its noise into the estimate.
     planned = (scale * (ref.accel_mps2[0] + sw.accel_mps2), scale * ref.accel_mps2[1] - inp.heave_accel_mps2)
     alpha = dt / (p.accel_filter_s + dt)
