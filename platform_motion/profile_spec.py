@@ -10,10 +10,18 @@ A spec is one flat table; ``kind`` says which of the other keys apply::
     ramp_s = 5.0          # platform time, s
     duration_s = 600.0    # platform time, s (absent: until cancelled)
     tilt = { frequency_hz = 0.1, pitch_amplitude_rad = 0.035 }   # optional: roll/pitch sines
+    vessel = { raos = "osv-80m", heading_deg = 180.0 }            # seas only: a ship's 5-DOF motion
 
 ``tilt`` (sine, multisine and the seas) adds deck rotation to the heave: roll and pitch sines
 of one frequency, faded in and out with the heave's ``ramp_s`` (``TiltedSine``). Its
 frequency is full scale like the sea's; angles are the same at every scale.
+
+``vessel`` (jonswap and pm) replaces the heave RAO (``rao``) by a ship: the sea's components pass
+an RAO table of surge, sway, heave, roll and pitch (``platform_motion.vessel``; ``raos`` names a
+shipped table, ``platform_motion/data/<name>.csv``, or a ``.csv`` file relative to the spec's file)
+at ``heading_deg`` (the direction the waves travel from the bow towards port: 180 head seas, 150
+or 135 bow seas; one of the table's headings), then Froude scaling (lengths / N, angles kept).
+It cannot be combined with ``rao`` or ``tilt`` (the table brings its own heave, roll and pitch).
 
 Keys of the sea (``amplitude_m``, ``frequency_hz``, ``components``, ``hs_m``, ``tp_s``,
 the RAO's frequencies and periods, a record's times and heave) describe the full-scale
@@ -59,8 +67,10 @@ from platform_motion.sea_state import (
     SecondOrderRao,
     TableRao,
     irregular_heave,
+    wave_components,
 )
 from platform_motion.stewart import StewartGeometry, leg_lengths
+from platform_motion.vessel import load_rao_csv, resolve_rao_table, vessel_motion
 
 ProfileKind = Literal["sine", "multisine", "jonswap", "pm", "csv", "mcap"]
 McapLoader = Callable[[Path, str, str, bool], MotionRecord]  # (file, topic, field, attitude) -> record
@@ -112,13 +122,21 @@ class TiltSpec:
     pitch_phase_rad: float = field(default=0.0, metadata={"unit": "rad"})
 
 
+@dataclass(frozen=True)
+class VesselSpec:
+    """A ship between the sea and the platform: its RAO table and the waves' heading."""
+
+    raos: str  # a shipped table's name (platform_motion/data/<name>.csv) or a .csv file relative to the spec
+    heading_deg: float = field(default=180.0, metadata={"min": 0.0, "max": 360.0, "unit": "deg"})  # 180: head seas
+
+
 _COMMON = frozenset(("kind", "seed", "ramp_s", "duration_s", "scale"))
 _HEAVE = _COMMON | {"start_s", "tilt"}  # kinds that synthesise heave (recorded motion brings its own attitude)
 KIND_KEYS: dict[str, frozenset[str]] = {
     "sine": _HEAVE | {"amplitude_m", "frequency_hz", "phase_rad"},
     "multisine": _HEAVE | {"components"},
-    "jonswap": _HEAVE | {"hs_m", "tp_s", "gamma", "component_count", "band_ratio", "rao"},
-    "pm": _HEAVE | {"hs_m", "tp_s", "component_count", "band_ratio", "rao"},
+    "jonswap": _HEAVE | {"hs_m", "tp_s", "gamma", "component_count", "band_ratio", "rao", "vessel"},
+    "pm": _HEAVE | {"hs_m", "tp_s", "component_count", "band_ratio", "rao", "vessel"},
     "csv": _COMMON | {"file"},
     "mcap": _COMMON | {"file", "topic", "field", "attitude"},
 }
@@ -147,6 +165,8 @@ class ProfileSpec:
     component_count: int = field(default=DEFAULT_COMPONENT_COUNT, metadata={"min": 8, "max": 100000})
     band_ratio: tuple[float, float] = DEFAULT_BAND_RATIO  # spectrum band / peak frequency
     rao: RaoSpec = RaoSpec()
+    # jonswap, pm: a ship's motion from an RAO table instead of a heave RAO
+    vessel: VesselSpec | None = None
     # sine, multisine, jonswap, pm: deck rotation on top of the heave
     tilt: TiltSpec | None = None
     # csv, mcap
@@ -172,6 +192,10 @@ class ProfileSpec:
         for name, ok in need:
             if not ok:
                 raise ValueError(f"kind {self.kind!r} needs {name!r} ({_requirement(name)})")
+        if self.vessel is not None and self.rao.kind != "none":
+            raise ValueError("vessel and rao exclude each other: the vessel's RAO table gives the heave")
+        if self.vessel is not None and self.tilt is not None:
+            raise ValueError("vessel and tilt exclude each other: the vessel's RAO table gives roll and pitch")
         if self.tilt is not None and self.start_s > 0.0:  # TiltedSine fades in from t = 0, not from start_s
             raise ValueError("tilt needs start_s = 0: the deck's rotation fades in with the profile from its start")
 
@@ -221,6 +245,12 @@ def _build_motion(spec: ProfileSpec, base_dir: str | Path, mcap_loader: McapLoad
         )
     if spec.kind in ("jonswap", "pm"):
         sea = SeaState(spec.hs_m, spec.tp_s, "pm" if spec.kind == "pm" else "jonswap", spec.gamma)
+        if spec.vessel is not None:
+            raos = load_rao_csv(resolve_rao_table(spec.vessel.raos, base_dir))
+            waves = wave_components(sea, spec.seed, spec.component_count, spec.band_ratio)
+            return vessel_motion(waves, raos, spec.vessel.heading_deg, scale=n, ramp_s=spec.ramp_s,
+                                 start_s=spec.start_s, duration_s=duration_s,
+                                 label=f"{spec.vessel.raos}, heading {spec.vessel.heading_deg:g} deg")
         return irregular_heave(
             sea, seed=spec.seed, ramp_s=spec.ramp_s, duration_s=duration_s, start_s=spec.start_s,
             scale=n, rao=spec.rao.build(), component_count=spec.component_count, band_ratio=spec.band_ratio,

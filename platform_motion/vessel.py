@@ -242,24 +242,28 @@ class VesselMotion:
         if not self.duration_s >= self.start_s + 2.0 * self.ramp_s:
             raise ProfileError(f"VesselMotion: duration_s ({self.duration_s!r} s) must leave room for the fade-in and "
                                f"fade-out: at least start_s + 2 * ramp_s = {self.start_s + 2.0 * self.ramp_s} s")
-        # sum_j A sin(wt + p) = (A cos p) . sin(wt) + (A sin p) . cos(wt): two matrix products per sample
+        # sum_j A sin(wt + p) = (A cos p) . sin(wt) + (A sin p) . cos(wt): value, rate and acceleration of
+        # all five DOF are one (15, 2n) matrix times [sin(wt), cos(wt)] per sample
+        c, s = a * np.cos(p), a * np.sin(p)
         object.__setattr__(self, "_w", w)
-        object.__setattr__(self, "_c", a * np.cos(p))
-        object.__setattr__(self, "_s", a * np.sin(p))
+        object.__setattr__(self, "_c", c)
+        object.__setattr__(self, "_s", s)
+        object.__setattr__(self, "_m", np.block([[c, s], [-s * w, c * w], [-c * w * w, -s * w * w]]))
 
     def _carrier(self, t_s: float) -> np.ndarray:
         """(3, 5): value, rate, acceleration of each DOF, unwindowed."""
         angle = self._w * (t_s - self.start_s)
-        sin, cos = np.sin(angle), np.cos(angle)
-        w, c, s = self._w, self._c, self._s
-        return np.array([c @ sin + s @ cos, (c * w) @ cos - (s * w) @ sin, -((c * w * w) @ sin + (s * w * w) @ cos)])
+        return (self._m @ np.concatenate((np.sin(angle), np.cos(angle)))).reshape(3, len(VESSEL_DOFS))
 
     def _windowed(self, t_s: float) -> np.ndarray | None:
         if t_s <= self.start_s or t_s >= self.duration_s:
             return None
         x = self._carrier(t_s)
         win, wd, wdd = fade_window(t_s, ramp_s=self.ramp_s, start_s=self.start_s, end_s=self.duration_s)
-        return np.array([win * x[0], wd * x[0] + win * x[1], wdd * x[0] + 2.0 * wd * x[1] + win * x[2]])
+        x[2] = wdd * x[0] + 2.0 * wd * x[1] + win * x[2]
+        x[1] = wd * x[0] + win * x[1]
+        x[0] *= win
+        return x
 
     def sample(self, t_s: float) -> HeaveSample:
         x = self._windowed(t_s)

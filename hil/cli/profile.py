@@ -43,6 +43,7 @@ class Preview:
     statistics: SeriesStatistics | None  # None when the steady part is too short
     margins: dict[str, float]
     violation: pm.EnvelopeViolation | None
+    rms: dict[str, float]  # per DOF over the steady part (m or rad); empty when it is too short
 
 
 def preview(spec: ProfileSpec, base_dir: Path, *, platform: str, duration_s: float | None, rate_hz: float) -> Preview:
@@ -57,13 +58,14 @@ def preview(spec: ProfileSpec, base_dir: Path, *, platform: str, duration_s: flo
     steady_from = spec.start_s + spec.ramp_s
     steady_to = min(end_s, profile.duration_s - spec.ramp_s)
     steady = (t >= steady_from) & (t <= steady_to)
-    statistics = None
+    statistics, rms = None, {}
     if np.count_nonzero(steady) >= 64:
         statistics = series_statistics(
             series.pose[steady, 2], series.velocity[steady, 2], series.acceleration[steady, 2], rate_hz
         )
+        rms = dict(zip(pm.DOF_NAMES, np.sqrt(np.mean(series.pose[steady] ** 2, axis=0)).tolist()))
     return Preview(spec, profile, series, statistics, envelope_margins(envelope, geometry, series),
-                   check_motion(envelope, geometry, profile, rate_hz, end_s))
+                   check_motion(envelope, geometry, profile, rate_hz, end_s), rms)
 
 
 def write_csv(path: Path, series: MotionSeries) -> None:
@@ -113,7 +115,8 @@ def write_png(path: Path, result: Preview, platform: str, title: str) -> None:
 
 
 def format_report(result: Preview, platform: str) -> str:
-    lines = [f"profile {result.spec.kind}: {type(result.profile).__name__}, "
+    label = getattr(result.profile, "label", "")
+    lines = [f"profile {result.spec.kind}: {type(result.profile).__name__}{f' ({label})' if label else ''}, "
              f"{len(result.series.t_s)} samples to t = {result.series.t_s[-1]:.6g} s"]
     stats = result.statistics
     if stats is not None:
@@ -124,6 +127,10 @@ def format_report(result: Preview, platform: str) -> str:
             f"peak |rate|         {stats.rate_peak_mps:.4f} m/s",
             f"peak |accel|        {stats.accel_peak_mps2:.4f} m/s^2",
         ]
+    if result.rms and any(abs(v) > 0.0 for dof, v in result.rms.items() if dof != "heave"):
+        parts = [f"{dof} {math.degrees(v):.3f} deg" if dof in ("roll", "pitch", "yaw") else f"{dof} {v * 1000.0:.1f} mm"
+                 for dof, v in result.rms.items()]
+        lines.append(f"RMS (steady part)   {', '.join(parts)}")
     lines.append(f"envelope margins on {platform} (limit - peak; negative = beyond):")
     for key, value in result.margins.items():
         dof = key.split(".")[0]
