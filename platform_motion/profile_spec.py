@@ -20,7 +20,8 @@ frequency is full scale like the sea's; angles are the same at every scale.
 an RAO table of surge, sway, heave, roll and pitch (``platform_motion.vessel``; ``raos`` names a
 shipped table, ``platform_motion/data/<name>.csv``, or a ``.csv`` file relative to the spec's file)
 at ``heading_deg`` (the direction the waves travel from the bow towards port: 180 head seas, 150
-or 135 bow seas; one of the table's headings), then Froude scaling (lengths / N, angles kept).
+or 135 bow seas; one of the table's headings), moved to the deck point ``point_m`` (full scale,
+from midship at the waterline; default that point), then Froude scaling (lengths / N, angles kept).
 It cannot be combined with ``rao`` or ``tilt`` (the table brings its own heave, roll and pitch).
 
 Keys of the sea (``amplitude_m``, ``frequency_hz``, ``components``, ``hs_m``, ``tp_s``,
@@ -128,6 +129,9 @@ class VesselSpec:
 
     raos: str  # a shipped table's name (platform_motion/data/<name>.csv) or a .csv file relative to the spec
     heading_deg: float = field(default=180.0, metadata={"min": 0.0, "max": 360.0, "unit": "deg"})  # 180: head seas
+    # the deck point the platform moves like (the crane's base), full scale, from midship at the waterline:
+    # x forward, y to port, z up
+    point_m: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata={"unit": "m"})
 
 
 _COMMON = frozenset(("kind", "seed", "ramp_s", "duration_s", "scale"))
@@ -200,6 +204,11 @@ class ProfileSpec:
             raise ValueError("tilt needs start_s = 0: the deck's rotation fades in with the profile from its start")
 
 
+def _vessel_label(vessel: VesselSpec) -> str:
+    where = "" if vessel.point_m == (0.0, 0.0, 0.0) else f" at ({', '.join(f'{v:g}' for v in vessel.point_m)}) m"
+    return f"{vessel.raos}, heading {vessel.heading_deg:g} deg{where}"
+
+
 def kind_keys(kind: str) -> str:
     return ", ".join(sorted(KIND_KEYS[kind]))
 
@@ -249,8 +258,8 @@ def _build_motion(spec: ProfileSpec, base_dir: str | Path, mcap_loader: McapLoad
             raos = load_rao_csv(resolve_rao_table(spec.vessel.raos, base_dir))
             waves = wave_components(sea, spec.seed, spec.component_count, spec.band_ratio)
             return vessel_motion(waves, raos, spec.vessel.heading_deg, scale=n, ramp_s=spec.ramp_s,
-                                 start_s=spec.start_s, duration_s=duration_s,
-                                 label=f"{spec.vessel.raos}, heading {spec.vessel.heading_deg:g} deg")
+                                 start_s=spec.start_s, duration_s=duration_s, point_m=spec.vessel.point_m,
+                                 label=_vessel_label(spec.vessel))
         return irregular_heave(
             sea, seed=spec.seed, ramp_s=spec.ramp_s, duration_s=duration_s, start_s=spec.start_s,
             scale=n, rao=spec.rao.build(), component_count=spec.component_count, band_ratio=spec.band_ratio,

@@ -300,6 +300,24 @@ class VesselMotion:
         return result
 
 
+def at_point(amplitude: np.ndarray, phase_rad: np.ndarray, point_m: tuple[float, float, float]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """RAOs (DOF, frequency) of the reference point moved to ``point_m`` (x, y, z in ship axes, m).
+
+    Linear rigid-body transfer (small angles, yaw zero): surge + z pitch, sway - z roll,
+    heave + y roll - x pitch; roll and pitch are the same everywhere on the ship.
+    """
+    x, y, z = (float(v) for v in point_m)
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise ProfileError(f"vessel point_m must be three finite numbers, got {point_m!r}")
+    if x == y == z == 0.0:
+        return amplitude, phase_rad
+    h = amplitude * np.exp(1j * phase_rad)
+    surge, sway, heave, roll, pitch = h
+    moved = np.array([surge + z * pitch, sway - z * roll, heave + y * roll - x * pitch, roll, pitch])
+    return np.abs(moved), np.angle(moved)
+
+
 def vessel_motion(
     waves: WaveComponents,
     raos: VesselRaos,
@@ -309,15 +327,18 @@ def vessel_motion(
     ramp_s: float,
     start_s: float = 0.0,
     duration_s: float = math.inf,
+    point_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
     label: str = "",
 ) -> VesselMotion:
     """The ship motion of full-scale ``waves`` through the full-scale table ``raos``, Froude-scaled 1:``scale``.
 
+    ``point_m``: the deck point whose motion the platform makes (the crane's base), full scale, from
+    the table's reference point in ship axes (``at_point``).
     Lengths / N, angles unchanged, frequencies * sqrt(N); the same as ``raos.froude_scaled(N)`` applied to
     the scaled waves (tests/test_vessel.py). ``ramp_s``, ``start_s``, ``duration_s`` are platform times.
     """
     check_scale(scale)
-    ratio, lead = raos.response(heading_deg, waves.frequencies_hz)
+    ratio, lead = at_point(*raos.response(heading_deg, waves.frequencies_hz), point_m)
     length = np.array([1.0 if dof in ROTATIONAL else 1.0 / scale for dof in VESSEL_DOFS])[:, None]
     amplitudes = waves.amplitudes_m[None, :] * ratio * length
     phases = waves.phases_rad[None, :] + lead
