@@ -109,7 +109,8 @@ class VesselRaos:
         check_scale(scale)
         factor = np.array([scale if dof in ROTATIONAL else 1.0 for dof in VESSEL_DOFS])[None, :, None]
         return VesselRaos(self.headings_deg, tuple(f * math.sqrt(scale) for f in self.frequency_hz),
-                          self.amplitude * factor, self.phase_rad.copy(), f"{self.source} at 1:{scale:g}", self.comments)
+                          self.amplitude * factor, self.phase_rad.copy(), f"{self.source} at 1:{scale:g}",
+                          self.comments)
 
 
 def parse_rao_csv(text: str, source: str = "<csv>") -> VesselRaos:
@@ -125,7 +126,8 @@ def parse_rao_csv(text: str, source: str = "<csv>") -> VesselRaos:
     if tuple(header) != CSV_COLUMNS:
         missing = [c for c in CSV_COLUMNS if c not in header]
         extra = [c for c in header if c not in CSV_COLUMNS]
-        detail = f"missing {', '.join(missing)}" if missing else f"unknown {', '.join(extra)}" if extra else "out of order"
+        detail = (f"missing {', '.join(missing)}" if missing
+                  else f"unknown {', '.join(extra)}" if extra else "out of order")
         raise RaoTableError(f"{source}: line {header_line}: header {detail}; expected {', '.join(CSV_COLUMNS)}")
     by_heading: dict[float, list[tuple[int, list[float]]]] = {}
     for line_no, row in numbered[1:]:
@@ -133,14 +135,15 @@ def parse_rao_csv(text: str, source: str = "<csv>") -> VesselRaos:
             raise RaoTableError(f"{source}: line {line_no}: {len(row)} values, expected {len(CSV_COLUMNS)}")
         values = []
         for name, cell in zip(CSV_COLUMNS, row):
+            where = f"{source}: line {line_no}: column {name!r}"
             try:
                 number = float(cell)
             except ValueError:
-                raise RaoTableError(f"{source}: line {line_no}: column {name!r} is {cell.strip()!r}, not a number") from None
+                raise RaoTableError(f"{where} is {cell.strip()!r}, not a number") from None
             if not math.isfinite(number):
-                raise RaoTableError(f"{source}: line {line_no}: column {name!r} is {cell.strip()!r}, not a finite number")
+                raise RaoTableError(f"{where} is {cell.strip()!r}, not a finite number")
             if name.endswith("_per_m") and number < 0.0:
-                raise RaoTableError(f"{source}: line {line_no}: column {name!r} is {number!r}; an amplitude is >= 0")
+                raise RaoTableError(f"{where} is {number!r}; an amplitude is >= 0")
             values.append(number)
         by_heading.setdefault(values[0], []).append((line_no, values))
     if not by_heading:

@@ -160,7 +160,10 @@ def test_vessel_motion_is_pure_in_t_and_its_heave_is_its_pose_heave(t, others):
 @given(t=st.floats(0.01, 299.99))
 def test_vessel_motion_rates_and_accelerations_are_the_derivatives_of_its_pose(t):
     h = 1e-5
-    at = lambda x: np.array(pose_sample_of(BOW, x).pose.as_tuple() + pose_sample_of(BOW, x).velocity.as_tuple())  # noqa: E731
+    def at(x: float) -> np.ndarray:
+        sample = pose_sample_of(BOW, x)
+        return np.array(sample.pose.as_tuple() + sample.velocity.as_tuple())
+
     before, after = at(t - h), at(t + h)
     here = pose_sample_of(BOW, t)
     rate, accel = np.array(here.velocity.as_tuple()), np.array(here.acceleration.as_tuple())
@@ -189,7 +192,26 @@ def test_platform_state_carries_surge_pitch_and_the_out_of_plane_dofs():
     msg = PlatformState.FromString(codec.platform_state(b"", st_, "pm:vessel-1to10-hs2.5-tp8-bow", False))
     assert tuple(msg.position) == (expected.pose.x_m, expected.pose.y_m, expected.pose.z_m)
     assert tuple(msg.orientation_rpy) == (expected.pose.roll_rad, expected.pose.pitch_rad, 0.0)
-    assert tuple(msg.velocity) == expected.velocity.as_tuple() and tuple(msg.acceleration) == expected.acceleration.as_tuple()
+    assert tuple(msg.velocity) == expected.velocity.as_tuple()
+    assert tuple(msg.acceleration) == expected.acceleration.as_tuple()
+
+
+def test_a_recorded_session_of_the_bow_profile_has_every_dof_it_gives(tmp_path):
+    from hil.recording.reader import open_recording
+    from hil.scenario.schema import load_scenario
+    from hil.sim.session import simulate
+
+    overrides = ["duration_s=3.0", 'platform.spec={kind="pm", hs_m=2.5, tp_s=8.0, scale=10.0, seed=4, ramp_s=1.0, '
+                 'vessel={raos="osv-80m", heading_deg=150.0}}']
+    loaded = load_scenario("paper-c-irregular", overrides)
+    out = simulate(loaded, tmp_path / "bow.mcap").path
+    s = open_recording(out).stream("hil/local/platform/state")
+    profile = build_profile(loaded.scenario.platform.spec)
+    t = np.asarray(s["header.t"])
+    expected = np.array([profile.pose_sample(float(u)).pose.as_tuple() for u in t])
+    assert np.allclose(np.asarray(s["position"]), expected[:, :3], rtol=0.0, atol=1e-12)  # header.t is rounded to ns
+    assert np.allclose(np.asarray(s["orientation_rpy"]), expected[:, 3:], rtol=0.0, atol=1e-12)
+    assert np.max(np.abs(expected[:, [0, 1, 3, 4]]), axis=0).min() > 1e-4  # surge, sway, roll and pitch all move
 
 
 # -- the file format and the spec -------------------------------------------------------------------------
@@ -234,13 +256,15 @@ SEA = {"kind": "pm", "hs_m": 2.5, "tp_s": 8.0, "scale": 10.0, "duration_s": 60.0
 @pytest.mark.parametrize(
     ("data", "key", "match"),
     [
-        ({**SEA, "vessel": {"raos": "osv-80m", "headng_deg": 150.0}}, "vessel.headng_deg", "did you mean 'heading_deg'"),
+        ({**SEA, "vessel": {"raos": "osv-80m", "headng_deg": 150.0}}, "vessel.headng_deg",
+         "did you mean 'heading_deg'"),
         ({**SEA, "vessel": {"heading_deg": 150.0}}, "vessel.raos", "missing required key"),
         ({**SEA, "vessel": {"raos": "osv-80m", "heading_deg": 400.0}}, "vessel.heading_deg", "must be <= 360"),
         ({**SEA, "vessel": {"raos": "osv-80m", "point_m": [1.0, 2.0]}}, "vessel.point_m", "expected an array of 3"),
         ({**SEA, "vessel": {"raos": "osv-80m"}, "rao": {"kind": "second_order"}}, None, "vessel and rao exclude"),
         ({**SEA, "vessel": {"raos": "osv-80m"}, "tilt": {"frequency_hz": 0.1}}, None, "vessel and tilt exclude"),
-        ({"kind": "sine", "frequency_hz": 0.2, "vessel": {"raos": "osv-80m"}}, "vessel", "does not apply to kind 'sine'"),
+        ({"kind": "sine", "frequency_hz": 0.2, "vessel": {"raos": "osv-80m"}}, "vessel",
+         "does not apply to kind 'sine'"),
     ],
 )
 def test_malformed_vessel_specs_name_the_key(data, key, match):
@@ -252,7 +276,8 @@ def test_malformed_vessel_specs_name_the_key(data, key, match):
 
 def test_vessel_specs_that_cannot_be_built_say_why_in_one_line(tmp_path):
     cases = [
-        ({**SEA, "vessel": {"raos": "osv-80m", "heading_deg": 90.0}}, "no heading 90 deg in the table; it has 180, 165, 150, 135"),
+        ({**SEA, "vessel": {"raos": "osv-80m", "heading_deg": 90.0}},
+         "no heading 90 deg in the table; it has 180, 165, 150, 135"),
         ({**SEA, "vessel": {"raos": "trawler"}}, "no shipped RAO table of that name \\(shipped: osv-80m"),
         ({**SEA, "vessel": {"raos": "mine.csv"}}, "mine.csv: cannot read the RAO table"),
         ({**SEA, "tp_s": 3.0, "vessel": {"raos": "osv-80m"}}, "the table covers 0.02-0.6 Hz; the sea reaches"),
