@@ -16,9 +16,8 @@ amplitudes; the phases here come from writing the same terms as complex numbers 
 
 The box is homogeneously loaded (radius of gyration L / sqrt(12)) and its added mass equals its
 mass, as the paper assumes; that puts the heave and pitch resonance at ``2 k T = 1``.
-Jensen et al.'s oblique-sea form uses the wave number along the ship; here the depth decay kappa
-takes the full k (the pressure under the keel decays with k whatever the heading; the same in head
-seas).
+In oblique seas the integrals over the length take the wave number along the ship (q), the depth
+decay kappa the full k (the pressure under the keel decays with k whatever the heading).
 
 Surge and sway are not in the paper. They are the Froude-Krylov force on the box's ends (sides)
 with G. I. Taylor's long-wave diffraction correction (the force on mass plus added mass is that
