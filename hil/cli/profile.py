@@ -88,7 +88,8 @@ def write_png(path: Path, result: Preview, platform: str, title: str) -> None:
 
     geometry, envelope = PLATFORMS[platform]
     s = result.series
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    others = [j for j, dof in enumerate(pm.DOF_NAMES) if dof != "heave" and np.any(s.pose[:, j] != 0.0)]
+    fig, axes = plt.subplots(5 if others else 4, 1, figsize=(10, 11 if others else 9), sharex=True)
     for ax, values, limit, label in (
         (axes[0], s.pose[:, 2], envelope.heave.position, "heave z (m)"),
         (axes[1], s.velocity[:, 2], envelope.heave.velocity, "rate (m/s)"),
@@ -103,8 +104,20 @@ def write_png(path: Path, result: Preview, platform: str, title: str) -> None:
     for bound in (geometry.leg_min_m, geometry.leg_max_m):
         axes[3].axhline(bound, color="r", lw=0.8, ls="--")
     axes[3].set_ylabel("legs (m)")
-    axes[3].set_xlabel("profile time (s)")
     axes[3].grid(True, alpha=0.3)
+    if others:  # the rest of the pose: translations in mm (left axis), angles in deg (right axis)
+        angles = axes[4].twinx()
+        for j in others:
+            dof = pm.DOF_NAMES[j]
+            rotational = dof in ("roll", "pitch", "yaw")
+            ax, values = (angles, np.degrees(s.pose[:, j])) if rotational else (axes[4], 1000.0 * s.pose[:, j])
+            ax.plot(s.t_s, values, lw=0.8, ls="--" if rotational else "-", color=f"C{j}", label=dof)
+        axes[4].set_ylabel("surge, sway (mm)")
+        angles.set_ylabel("roll, pitch, yaw (deg, dashed)")
+        axes[4].legend(*(a + b for a, b in zip(axes[4].get_legend_handles_labels(), angles.get_legend_handles_labels())),
+                       loc="upper right", fontsize=8, ncol=len(others))
+        axes[4].grid(True, alpha=0.3)
+    axes[-1].set_xlabel("profile time (s)")
     stats = result.statistics
     subtitle = f"Hs {stats.hs_m:.3f} m, Tp {stats.tp_s:.2f} s" if stats else ""
     fig.suptitle(f"{title} on {platform}  {subtitle}")
