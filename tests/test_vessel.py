@@ -214,6 +214,26 @@ def test_a_recorded_session_of_the_bow_profile_has_every_dof_it_gives(tmp_path):
     assert np.max(np.abs(expected[:, [0, 1, 3, 4]]), axis=0).min() > 1e-4  # surge, sway, roll and pitch all move
 
 
+def test_the_generator_builds_an_injected_vessel_profile_as_hil_inject_does_and_refuses_a_bad_one(tmp_path):
+    from argparse import Namespace
+
+    from hil.cli.inject import OperatorFailed, request_of
+    from services._inject import InjectRefused, parse_request
+
+    args = Namespace(stop=False, profile="vessel-1to10-hs2.5-tp8-bow", fade_s=None, at=20.0, note="")
+    profile, name, fade_s, spec = parse_request(request_of(args))
+    assert isinstance(profile, VesselMotion) and name == "pm:vessel-1to10-hs2.5-tp8-bow" and fade_s == 5.0
+    assert profile.pose_sample(42.0) == BOW.pose_sample(42.0) and '"heading_deg": 150.0' in spec
+    bad = tmp_path / "bad.toml"
+    bad.write_text('kind = "pm"\nhs_m = 2.5\ntp_s = 8.0\nvessel = { raos = "osv-80m", heading_deg = 120.0 }\n')
+    with pytest.raises(OperatorFailed, match="no heading 120 deg in the table"):  # refused before anything is sent
+        request_of(Namespace(stop=False, profile=str(bad), fade_s=None, at=None, note=""))
+    request = request_of(args)
+    request.spec_toml = bad.read_text()
+    with pytest.raises(InjectRefused, match="no heading 120 deg in the table; it has 180, 165, 150, 135 deg"):
+        parse_request(request)
+
+
 # -- the file format and the spec -------------------------------------------------------------------------
 def test_the_csv_round_trips():
     text = format_rao_csv(TABLE, TABLE.comments)
