@@ -79,6 +79,45 @@ def test_closed_form_limits_long_waves_follow_the_surface_short_waves_do_nothing
     assert OSV_80M.heave_period_s == pytest.approx(2.0 * math.pi * math.sqrt(12.0 / G_MPS2))
 
 
+def test_heave_and_pitch_closed_forms_are_the_strip_integrals_of_the_box():
+    # The same box by strips: exciting force per metre rho g B kappa (1 - k T + i D) exp(i q x), section
+    # mass = added mass = rho B T, restoring rho g B, damping D; heave and pitch solved as a coupled pair.
+    hull, f = OSV_80M, np.array([0.06, 0.1, 0.13, 0.17, 0.25])
+    x = np.linspace(-hull.length_m / 2.0, hull.length_m / 2.0, 4001)
+    b, d = hull.box_breadth_m, hull.draught_m
+    for heading in (180.0, 150.0, 135.0):
+        closed = box_hull_raos(hull, f, heading)
+        for i, fi in enumerate(f):
+            w = 2.0 * math.pi * fi
+            k = w * w / G_MPS2
+            q = -k * math.cos(math.radians(heading))
+            damping = (2.0 * math.sin(k * b / 2.0) * math.exp(-k * d)) ** 2 / (k * b)
+            force = b * math.exp(-k * d) * (1.0 - k * d + 1j * damping) * np.exp(1j * q * x)  # / (rho g)
+            impedance = b * (1.0 - 2.0 * k * d + 1j * damping)  # -(m' + a') w^2 + i w b' + c', / (rho g)
+            # deck at x moves z - x theta (positive pitch lowers the bow); moments are about y (-x F_z)
+            matrix = np.array([[np.trapezoid(impedance + 0 * x, x), np.trapezoid(-x * impedance, x)],
+                               [np.trapezoid(-x * impedance, x), np.trapezoid(x * x * impedance, x)]])
+            z, theta = np.linalg.solve(matrix, [np.trapezoid(force, x), np.trapezoid(-x * force, x)])
+            assert closed["heave"][i] == pytest.approx(z, rel=1e-5, abs=1e-7), (heading, fi)
+            assert closed["pitch"][i] == pytest.approx(theta, rel=1e-5, abs=1e-9), (heading, fi)
+
+
+def test_each_dof_carries_the_variance_of_its_response_spectrum():
+    from platform_motion.sea_state import SeaState
+
+    sea, heading, n = SeaState(2.5, 8.0, "pm"), 150.0, 10.0
+    spec = load_profile_file("vessel-1to10-hs2.5-tp8-bow")[0]
+    f = np.linspace(spec.band_ratio[0] / sea.tp_s, spec.band_ratio[1] / sea.tp_s, 20001)
+    amplitude, _ = TABLE.response(heading, f)
+    # The components carry exactly Hs^2 / 16 inside the band: the spectrum there, renormalised.
+    psd = sea.psd(f) * (sea.hs_m**2 / 16.0) / np.trapezoid(sea.psd(f), f)
+    for j, dof in enumerate(VESSEL_DOFS):
+        expected = np.trapezoid(amplitude[j] ** 2 * psd, f)  # m^2 or rad^2, full scale
+        length = 1.0 if dof in ("roll", "pitch") else 1.0 / n
+        variance = 0.5 * float(np.sum(np.asarray(BOW.amplitudes[j]) ** 2)) / length**2
+        assert variance == pytest.approx(expected, rel=0.01), dof  # 0.1-0.3 % from the jittered components
+
+
 def test_a_single_frequency_sea_moves_each_dof_by_the_table_row_with_its_phase():
     a, f, phi, scale = 1.2, 0.1, 0.3, 10.0  # full scale; 0.1 Hz is a row of the table
     motion = vessel_motion(one_wave(a, f, phi), TABLE, 150.0, scale=scale, ramp_s=2.0, duration_s=60.0)
