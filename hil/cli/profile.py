@@ -114,8 +114,8 @@ def write_png(path: Path, result: Preview, platform: str, title: str) -> None:
             ax.plot(s.t_s, values, lw=0.8, ls="--" if rotational else "-", color=f"C{j}", label=dof)
         axes[4].set_ylabel("surge, sway (mm)")
         angles.set_ylabel("roll, pitch, yaw (deg, dashed)")
-        axes[4].legend(*(a + b for a, b in zip(axes[4].get_legend_handles_labels(), angles.get_legend_handles_labels())),
-                       loc="upper right", fontsize=8, ncol=len(others))
+        handles, labels = (a + b for a, b in zip(axes[4].get_legend_handles_labels(), angles.get_legend_handles_labels()))
+        axes[4].legend(handles, labels, loc="upper right", fontsize=8, ncol=len(others))
         axes[4].grid(True, alpha=0.3)
     axes[-1].set_xlabel("profile time (s)")
     stats = result.statistics
