@@ -286,6 +286,41 @@ def test_the_csv_round_trips():
 HEADER = ",".join(TABLE_COLUMNS := ("heading_deg", "frequency_hz", "surge_m_per_m", "surge_phase_deg", "sway_m_per_m",
                                     "sway_phase_deg", "heave_m_per_m", "heave_phase_deg", "roll_deg_per_m",
                                     "roll_phase_deg", "pitch_deg_per_m", "pitch_phase_deg"))
+@FAST
+@given(data=st.data(), headings=st.sets(st.sampled_from([180.0, 165.0, 150.0, 135.0, 90.0]), min_size=1, max_size=3),
+       count=st.integers(2, 6))
+def test_any_table_round_trips_through_its_csv(data, headings, count):
+    from platform_motion.vessel import VesselRaos
+
+    frequencies = tuple(sorted(data.draw(st.sets(st.integers(1, 400), min_size=count, max_size=count))))
+    frequencies = tuple(f / 400.0 for f in frequencies)
+    shape = (len(headings), len(VESSEL_DOFS), count)
+    numbers = st.floats(0.0, 5.0, allow_subnormal=False)
+    size = math.prod(shape)
+    amplitude = np.array(data.draw(st.lists(numbers, min_size=size, max_size=size))).reshape(shape)
+    phase = np.array(data.draw(st.lists(st.floats(-3.14, 3.14), min_size=amplitude.size,
+                                        max_size=amplitude.size))).reshape(shape)
+    table = VesselRaos(tuple(sorted(headings)), frequencies, amplitude, phase, "drawn")
+    again = parse_rao_csv(format_rao_csv(table, ("drawn by hypothesis",)), "drawn.csv")
+    assert again.headings_deg == table.headings_deg and again.frequency_hz == pytest.approx(frequencies, rel=1e-6)
+    assert np.allclose(again.amplitude, amplitude, rtol=1e-6, atol=1e-12)
+    shown = amplitude > 0.0  # a zero amplitude is written with phase 0
+    assert np.allclose(np.exp(1j * again.phase_rad[shown]), np.exp(1j * phase[shown]), atol=1e-6)
+    assert again.comments == ("drawn by hypothesis",)
+
+
+def test_a_vessel_spec_round_trips_through_the_json_of_its_events():
+    import json
+
+    from hil.config import load_typed, to_plain
+    from platform_motion.profile_spec import ProfileSpec
+
+    spec, _ = load_profile_file("vessel-1to10-hs2.5-tp8-bow")
+    # every key, as the inject events hold it
+    again = load_typed(ProfileSpec, json.loads(json.dumps(to_plain(spec))), "event.json")
+    assert again == spec and build_profile(again).pose_sample(50.0) == BOW.pose_sample(50.0)
+
+
 REST = "0.5,90,0,0,0.8,-5,0,0,1.2,-95"  # the ten amplitude and phase columns
 GOOD = f"180,0.1,{REST}"
 
