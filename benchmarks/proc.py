@@ -45,3 +45,23 @@ def children_of(pid: int) -> dict[int, str]:
         if int(stat[stat.rindex(")") + 2:].split()[1]) == pid:  # field 4 of stat: ppid
             found[int(entry)] = cmdline
     return found
+
+
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """User + system CPU seconds of each thread of `pid`, by "<thread name>" ("main" for the process's own
+    thread; threads of one name, such as the libraries' unnamed "python" ones, summed)."""
+    out: dict[str, float] = {}
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        name = "main" if int(tid) == pid else stat[stat.index("(") + 1:stat.rindex(")")]
+        fields = stat[stat.rindex(")") + 2:].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / _TICKS_PER_S
+    return out

@@ -24,15 +24,18 @@ test.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+import hil.session.run as rs
+from benchmarks.proc import children_of, thread_cpu_s
 from benchmarks.zenoh_floor import cores, measure_floor, measure_loop_floor
 from hil.recording.reader import open_recording
-from hil.session.run import run_session
 
 MISS_TARGETS = {200.0: 0.0, 500.0: 0.001}  # rate -> missed-deadline fraction allowed
 P50_FACTOR, P99_FACTOR = 1.5, 2.0  # against the floor of the loop's layout
@@ -70,6 +73,42 @@ def loop_figures(path: Path) -> dict:
     }
 
 
+class ThreadProbe:
+    """Every thread's CPU in each process of a session between the runner's "running" and "finished" lines."""
+
+    def __init__(self) -> None:
+        self.pids: dict[str, int] = {}
+        self.start: dict[str, dict[str, float]] = {}
+        self.end: dict[str, dict[str, float]] = {}
+
+    def say(self, line: str) -> None:
+        m = re.match(r"started ([\w-]+) pid=(\d+)", line)
+        if m:
+            self.pids[m.group(1)] = int(m.group(2))
+        elif line.startswith("router "):
+            self.pids.update({"router": pid for pid, cmd in children_of(os.getpid()).items() if "hil.transport.router" in cmd})
+        elif line.startswith("running "):
+            self.start = {name: thread_cpu_s(pid) for name, pid in self.pids.items()}
+        elif line.startswith("finished:"):
+            self.end = {name: thread_cpu_s(pid) for name, pid in self.pids.items()}
+
+    def per_period_us(self, periods: int) -> dict[str, dict[str, float]]:
+        return {name: {t: 1e6 * (v - self.start.get(name, {}).get(t, 0.0)) / periods for t, v in sorted(threads.items())
+                       if v - self.start.get(name, {}).get(t, 0.0) > 0}
+                for name, threads in self.end.items()}
+
+
+def session(rate: float, duration_s: float, link: str, rt: bool, out: Path, probe: ThreadProbe | None):
+    previous = rs.say_line
+    if probe is not None:
+        rs.say_line = probe.say  # the runner's own lines (pids, running, finished)
+    try:
+        return rs.run_session("paper-c", [f"duration_s={duration_s}", f"rig.timing.control_rate_hz={rate}"],
+                              mode="real-time", out=out, verbose=probe is not None, rt_priority=rt, loop_link=link)
+    finally:
+        rs.say_line = previous
+
+
 def verdicts(rate: float, f: dict, floor: dict) -> str:
     out = []
     miss_target = MISS_TARGETS.get(rate)
@@ -92,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--floor-n", type=int, default=3000)
     p.add_argument("--loop-link", action="append", choices=("router", "peer", "mesh"),
                    help="hil run --loop-link layouts to run (repeatable; default: peer, real time's default)")
+    p.add_argument("--thread-cpu", action="store_true",
+                   help="print every process's CPU per period, by thread (from /proc, over the run)")
     args = p.parse_args(argv)
     info = cores()
     print(f"real-time loop: paper-c, {args.duration_s:g} s per run, {info['usable_cores']} usable cores "
@@ -109,8 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         for rate, link, rt, run in [(r, k, q, i) for r in args.rates for k in links for q in priorities
                                     for i in range(args.runs)]:
             out = Path(tmp) / f"loop-{rate:g}-{link}-{int(rt)}-{run}.mcap"
-            outcome = run_session("paper-c", [f"duration_s={args.duration_s}", f"rig.timing.control_rate_hz={rate}"],
-                                  mode="real-time", out=out, verbose=False, rt_priority=rt, loop_link=link)
+            probe = ThreadProbe() if args.thread_cpu else None
+            outcome = session(rate, args.duration_s, link, rt, out, probe)
             label = f"{rate:5.0f} Hz {link:>6} rt-priority {'on ' if rt else 'off'} run {run + 1}"
             if not out.exists():
                 print(f"{label}: FAILED {outcome.failures}")
@@ -127,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
                   + f" | {verdicts(rate, f, floor)}", flush=True)
             for detail in f["safe"][:3]:
                 print(f"      SAFE: {detail}")
+            if probe is not None:
+                for name, threads in probe.per_period_us(f["periods"]).items():
+                    print(f"      CPU us/period {name:>10}: total {sum(threads.values()):6.0f} | "
+                          + ", ".join(f"{t} {v:.0f}" for t, v in sorted(threads.items(), key=lambda kv: -kv[1]) if v >= 1))
     return 0
 
 
