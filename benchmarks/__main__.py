@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import reader_speed, sim_speed, sweep_speed, zenoh_floor
+from benchmarks import dora_lockstep, reader_speed, sim_speed, sweep_speed, zenoh_floor
 
 
 def main() -> int:
@@ -18,6 +18,8 @@ def main() -> int:
     reader_speed.main(["--runs", "5"])
     print()
     sweep_speed.main(["--runs", "3"])
+    print()
+    dora_lockstep.main(["--runs", "3", "--duration-s", "20"])  # makes dora's own venv first (once, from PyPI)
     return 0
 
 

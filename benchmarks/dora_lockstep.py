@@ -38,6 +38,7 @@ from mcap.reader import make_reader
 
 from benchmarks import lockstep_speed
 from benchmarks.lockstep_speed import SessionProbe, format_cpu, run_once
+from hil.transport import keys
 
 REPO = Path(__file__).resolve().parent.parent
 DATAFLOW_DIR = Path(__file__).resolve().parent / "dora_dataflow"
@@ -100,8 +101,9 @@ def ensure_venv(say=print) -> Path:
 
 # -- the shape, from a recording of ours ---------------------------------------------------------------
 def measure_shape(recording: Path, ticks: int) -> dict[str, dict]:
-    """Per dora stream: messages per tick, mean bytes, how often it goes out, and one real payload (the one
-    nearest the mean size), from the MCAP file of a session of `ticks` ticks (read with the mcap package)."""
+    """Per dora stream: messages per tick, mean bytes, how often it goes out (the viz streams every
+    VIZ_DECIMATION-th tick), and one real payload (the one nearest the mean size), from the MCAP file of a
+    session of `ticks` ticks (read with the mcap package)."""
     payloads: dict[str, list[bytes]] = collections.defaultdict(list)
     with open(recording, "rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages():
@@ -118,7 +120,7 @@ def measure_shape(recording: Path, ticks: int) -> dict[str, dict]:
         per_tick = len(found) / ticks
         shape[stream] = {
             "topic": topic, "type": type_name, "per_tick": per_tick, "mean_bytes": mean_b,
-            "every": 1 if per_tick > 0.9 else max(1, round(1 / per_tick)),
+            "every": keys.VIZ_DECIMATION if topic.startswith("viz/") else 1,  # as the services decimate them
             "payload_hex": min(found, key=lambda p: abs(len(p) - mean_b)).hex(),
         }
     return shape
