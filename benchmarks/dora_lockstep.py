@@ -187,17 +187,20 @@ def run_dora(venv: Path, shape: dict[str, dict], n: int, work: str, isolation: l
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-            raise BenchError(f"dora run did not end within {timeout_s:.0f} s (log: {log})") from None
+            raise BenchError(f"dora run did not end within {timeout_s:.0f} s") from None
     wall_s = time.perf_counter() - start
     results = {}
     for node in ("plant", "controller", "platform", "recorder"):
         path = out / f"{node}.json"
         if path.exists():
             results[node] = json.loads(path.read_text())
-    tail = log.read_text(errors="replace").strip().splitlines()[-3:]
     if returncode != 0 or len(results) < 4:
-        raise BenchError(f"dora run exited {returncode} with results of {sorted(results)} "
-                         f"({' | '.join(tail) or 'no output'}; log: {log})")
+        kept = REPO / "out" / "dora_lockstep-failed.log"  # the run's folder goes with the temporary one
+        kept.parent.mkdir(exist_ok=True)
+        shutil.copyfile(log, kept)
+        errors = [ln for ln in log.read_text(errors="replace").splitlines() if "Error" in ln or "ERROR" in ln]
+        raise BenchError(f"dora run exited {returncode} with results of {sorted(results) or 'no node'} "
+                         f"({errors[-1].strip() if errors else 'no error line'}; log: {kept.relative_to(REPO)})")
     plant = results["plant"]
     if "error" in plant:
         raise BenchError(f"dora dataflow: {plant['error']}")
