@@ -294,9 +294,9 @@ def compare(links: list[str], works: list[str], duration_s: float, runs: int, ve
                 rate_dora = statistics.median(d["plant"]["ticks_per_s"] for d in dora[work])
                 cpu_ours = statistics.median(c["total"] for _t, c in ours[link])
                 cpu_dora = statistics.median(dora_cpu_per_tick_us(d, n)["total"] for d in dora[work])
-                print(f"  ratio ours ({link}) / dora ({work}): {rate_ours / rate_dora:.2f} (medians; per pair "
-                      f"{', '.join(f'{p:.2f}' for p in pairs)}; issue target >= 1.0); CPU per tick ours / dora "
-                      f"{cpu_ours / cpu_dora:.2f}")
+                print(f"  ratio ours ({link}) / dora ({work}): {rate_ours / rate_dora:.2f} of the medians, "
+                      f"{statistics.median(pairs):.2f} the median pair (pairs {', '.join(f'{p:.2f}' for p in pairs)}; "
+                      f"issue target >= 1.0); CPU per tick ours / dora {cpu_ours / cpu_dora:.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
