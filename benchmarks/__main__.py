@@ -1,16 +1,25 @@
-"""`./dev bench`: every benchmark, printing its numbers (medians; these machines are noisy)."""
+"""`./dev bench`: every benchmark, printing its numbers (medians; these machines are noisy).
+
+`./dev bench NAME [ARGS...]` runs one benchmark, as `python -m benchmarks.NAME ARGS` (e.g. `./dev bench dora_lockstep`).
+"""
 from __future__ import annotations
 
+import importlib.util
+import subprocess
 import sys
 
 from benchmarks import dora_lockstep, reader_speed, sim_speed, sweep_speed, zenoh_floor
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    if argv:  # one benchmark, as `python -m benchmarks.NAME ARGS`
+        name, args = argv[0], argv[1:]
+        if name.startswith("_") or importlib.util.find_spec(f"benchmarks.{name}") is None:
+            print(f"benchmarks: no benchmark named {name!r}", file=sys.stderr)
+            return 2
+        return subprocess.run([sys.executable, "-m", f"benchmarks.{name}", *args]).returncode
     sim_speed.main([])
     print()
-    import subprocess
-
     subprocess.run([sys.executable, "-m", "benchmarks.recorder_throughput", "--runs", "5"], check=True)
     print()
     zenoh_floor.main(["--runs", "3"])
@@ -24,4 +33,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(sys.argv[1:]))
