@@ -184,10 +184,12 @@ def run_dora(venv: Path, shape: dict[str, dict], n: int, work: str, isolation: l
         proc = subprocess.Popen(argv, cwd=flow, env=env, stdout=f, stderr=subprocess.STDOUT)
         try:
             returncode = proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
+        except BaseException as exc:  # a hung run, or ^C: `dora run` goes (its nodes die with their parent)
             proc.kill()
             proc.wait()
-            raise BenchError(f"dora run did not end within {timeout_s:.0f} s") from None
+            if isinstance(exc, subprocess.TimeoutExpired):
+                raise BenchError(f"dora run did not end within {timeout_s:.0f} s") from None
+            raise
     wall_s = time.perf_counter() - start
     results = {}
     for node in ("plant", "controller", "platform", "recorder"):
