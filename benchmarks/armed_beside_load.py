@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import statistics
 import subprocess
@@ -56,10 +57,13 @@ def stop_load(procs: list[subprocess.Popen]) -> None:
             p.wait()
 
 
-def one_session(backend: str, duration_s: float, out: Path) -> dict:
+def one_session(backend: str, duration_s: float, out: Path, keep: Path) -> dict:
     o = run_session(SCENARIO, [f"duration_s={duration_s}"], mode="real-time", out=out, verbose=False,
                     rt_priority=True, backend=backend)
     v = o.verdict
+    if out.exists() and not (v and v.summary.startswith("ended ARMED")):  # the evidence of a session that failed
+        keep.mkdir(parents=True, exist_ok=True)
+        shutil.copy(out, keep / out.name)
     return {"ok": o.ok, "armed_end": bool(v and v.summary.startswith("ended ARMED")),
             "armed_fraction": v.armed_fraction if v else 0.0, "missed": (v.missed_fraction or 0.0) if v else None,
             "C": (o.metrics or {}).get("C_efficiency"), "summary": v.summary if v else "; ".join(o.failures)[:160]}
@@ -72,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--backends", nargs="+", choices=("sim", "mavlink"), default=["sim", "mavlink"])
     p.add_argument("--load", choices=("busy", "lockstep"), default="busy")
     p.add_argument("--conditions", nargs="+", choices=("idle", "loaded"), default=["idle", "loaded"])
+    p.add_argument("--keep", type=Path, default=Path("out/armed_beside_load"),
+                   help="where the recordings of sessions that did not end ARMED are kept")
     args = p.parse_args(argv)
     info = cores()
     reference = simulate(load_scenario(SCENARIO, [f"duration_s={args.duration_s}"]), None).metrics.get("C_efficiency", float("nan"))
@@ -86,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                 for backend in args.backends:
                     results = []
                     for i in range(args.sessions):
-                        r = one_session(backend, args.duration_s, tmp / f"{condition}-{backend}-{i}.mcap")
+                        r = one_session(backend, args.duration_s, tmp / f"{condition}-{backend}-{i}.mcap", args.keep)
                         results.append(r)
                         dc = "-" if r["C"] is None else f"{100 * (r['C'] - reference):+.3f} pp"
                         print(f"  {condition:6} {backend:7} #{i + 1:2}: {r['summary']} | C {dc}", flush=True)
