@@ -18,6 +18,7 @@ from hil.mavlink import frames, ids
 from hil.mavlink.peer import MavlinkPeer
 from hil.mavlink.watchdog import ValveState
 from hil.plant.model import PlantTruth
+from hil.plant.mru import NAN_READING
 from hil.plant.sensors import Measurement
 
 
@@ -173,7 +174,7 @@ class RigLink(MavlinkPeer):
             telescope_m=float(joints.telescope_m), gyro_radps=pend.gyro_radps,
             specific_force_mps2=pend.specific_force_mps2,
             piston_pressure_Pa=tuple(float(p) for p in joints.piston_pressure_pa),
-            leg_lengths_m=tuple(float(x) for x in legs.leg_length_m), mru_heave_m=math.nan,
+            leg_lengths_m=tuple(float(x) for x in legs.leg_length_m), mru=NAN_READING,  # the link carries no MRU yet
         )
         rig_ns = int(joints.time_usec) * 1000
         local_ns = rig_ns - self.offset.offset_ns if self.offset is not None else time.time_ns()

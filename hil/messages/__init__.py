@@ -33,7 +33,7 @@ from hil.messages.heave_hil_pb2 import (
 )
 
 # Bump on any change of heave_hil.proto; recorded in the MCAP metadata by the lead.
-SCHEMA_VERSION = 5  # 5: Header.stream
+SCHEMA_VERSION = 6  # 5: Header.stream; 6: PlantMeasurement.mru
 
 OUR_MESSAGE_TYPES: tuple[type[Message], ...] = (
     Header,

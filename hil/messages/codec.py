@@ -23,6 +23,7 @@ from hil.messages import (
 from hil.messages.fastpb import encoder, fixed_reader, varint
 from hil.messages.heave_hil_pb2 import HeaderOnly
 from hil.plant import model as plant_model
+from hil.plant.mru import NAN_READING
 from hil.plant.sensors import Measurement
 from hil.safety import state_machine as safety
 
@@ -30,7 +31,7 @@ from hil.safety import state_machine as safety
 _header = encoder(Header)
 _platform_state = encoder(PlatformState, position=3, orientation_rpy=3, velocity=6, acceleration=6, leg_length=6)
 _plant_measurement = encoder(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3,
-                             platform_leg_length=6)
+                             platform_leg_length=6, mru=6)
 _plant_state = encoder(PlantState, q=4, qd=4, tool_local=2, tool_global=2, u_applied=3, spool=3, p_piston=3,
                        cylinder_position=3, payload_global=2)
 _valve_command = encoder(ValveCommand, u=3)
@@ -91,7 +92,7 @@ def platform_state(hdr: bytes, st, profile_name: str, ramping: bool) -> bytes:
 def plant_measurement(hdr: bytes, m, arm_state: str) -> bytes:
     return _plant_measurement(
         hdr, m.encoder_counts, m.joint_angles_rad, m.telescope_m, m.gyro_radps, m.specific_force_mps2,
-        m.piston_pressure_Pa, m.leg_lengths_m, arm_state,
+        m.piston_pressure_Pa, m.leg_lengths_m, arm_state, m.mru,
     )
 
 
@@ -273,19 +274,19 @@ def command_in(payload: bytes) -> tuple[safety.CommandIn, int]:
 
 
 def measurement_of(msg: PlantMeasurement) -> Measurement:
-    """The named measurement a PlantMeasurement carries (no MRU field on the wire: NaN)."""
+    """The named measurement a PlantMeasurement carries (its MRU NaN if it has none: schema 5 and before)."""
     return Measurement(
         t_s=msg.header.t, encoder_counts=tuple(msg.encoder_counts), joint_angles_rad=tuple(msg.joint_angle),
         telescope_m=msg.telescope_position, gyro_radps=msg.pendulum_gyro_rate,
         specific_force_mps2=tuple(msg.pendulum_specific_force), piston_pressure_Pa=tuple(msg.p_piston),
-        leg_lengths_m=tuple(msg.platform_leg_length), mru_heave_m=math.nan,
+        leg_lengths_m=tuple(msg.platform_leg_length), mru=tuple(msg.mru) if len(msg.mru) == 6 else NAN_READING,
     )
 
 
 # The doubles of a measurement as hil.messages.codec lays them out (joint_angle 2, telescope, gyro, specific force 2,
-# p_piston 3, leg lengths 6): one struct read instead of five repeated-field copies (~2 against ~4 us).
+# p_piston 3, leg lengths 6, MRU 6): one struct read instead of six repeated-field copies (~2 against ~4 us).
 _measurement_doubles = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3,
-                                    platform_leg_length=6)
+                                    platform_leg_length=6, mru=6)
 
 
 def measurement_from(msg: PlantMeasurement, payload: bytes) -> Measurement:
@@ -293,4 +294,4 @@ def measurement_from(msg: PlantMeasurement, payload: bytes) -> Measurement:
     d = _measurement_doubles(payload)
     if d is None:  # another writer's layout (a fault's re-stamped payload, a foreign tool): the generic path
         return measurement_of(msg)
-    return Measurement(msg.header.t, tuple(msg.encoder_counts), d[0:2], d[2], d[3], d[4:6], d[6:9], d[9:15], math.nan)
+    return Measurement(msg.header.t, tuple(msg.encoder_counts), d[0:2], d[2], d[3], d[4:6], d[6:9], d[9:15], d[15:21])

@@ -55,7 +55,7 @@ class PlantState(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., q: _Optional[_Iterable[float]] = ..., qd: _Optional[_Iterable[float]] = ..., tool_local: _Optional[_Iterable[float]] = ..., tool_global: _Optional[_Iterable[float]] = ..., u_applied: _Optional[_Iterable[float]] = ..., spool: _Optional[_Iterable[float]] = ..., p_piston: _Optional[_Iterable[float]] = ..., cylinder_position: _Optional[_Iterable[float]] = ..., heave: _Optional[float] = ..., heave_rate: _Optional[float] = ..., heave_accel: _Optional[float] = ..., arm_state: _Optional[str] = ..., load_holding_open: _Optional[bool] = ..., payload_global: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class PlantMeasurement(_message.Message):
-    __slots__ = ("header", "encoder_counts", "joint_angle", "telescope_position", "pendulum_gyro_rate", "pendulum_specific_force", "p_piston", "platform_leg_length", "arm_state")
+    __slots__ = ("header", "encoder_counts", "joint_angle", "telescope_position", "pendulum_gyro_rate", "pendulum_specific_force", "p_piston", "platform_leg_length", "arm_state", "mru")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     ENCODER_COUNTS_FIELD_NUMBER: _ClassVar[int]
     JOINT_ANGLE_FIELD_NUMBER: _ClassVar[int]
@@ -65,6 +65,7 @@ class PlantMeasurement(_message.Message):
     P_PISTON_FIELD_NUMBER: _ClassVar[int]
     PLATFORM_LEG_LENGTH_FIELD_NUMBER: _ClassVar[int]
     ARM_STATE_FIELD_NUMBER: _ClassVar[int]
+    MRU_FIELD_NUMBER: _ClassVar[int]
     header: Header
     encoder_counts: _containers.RepeatedScalarFieldContainer[int]
     joint_angle: _containers.RepeatedScalarFieldContainer[float]
@@ -74,7 +75,8 @@ class PlantMeasurement(_message.Message):
     p_piston: _containers.RepeatedScalarFieldContainer[float]
     platform_leg_length: _containers.RepeatedScalarFieldContainer[float]
     arm_state: str
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., encoder_counts: _Optional[_Iterable[int]] = ..., joint_angle: _Optional[_Iterable[float]] = ..., telescope_position: _Optional[float] = ..., pendulum_gyro_rate: _Optional[float] = ..., pendulum_specific_force: _Optional[_Iterable[float]] = ..., p_piston: _Optional[_Iterable[float]] = ..., platform_leg_length: _Optional[_Iterable[float]] = ..., arm_state: _Optional[str] = ...) -> None: ...
+    mru: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., encoder_counts: _Optional[_Iterable[int]] = ..., joint_angle: _Optional[_Iterable[float]] = ..., telescope_position: _Optional[float] = ..., pendulum_gyro_rate: _Optional[float] = ..., pendulum_specific_force: _Optional[_Iterable[float]] = ..., p_piston: _Optional[_Iterable[float]] = ..., platform_leg_length: _Optional[_Iterable[float]] = ..., arm_state: _Optional[str] = ..., mru: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class PlatformState(_message.Message):
     __slots__ = ("header", "heave", "heave_rate", "heave_accel", "position", "orientation_rpy", "velocity", "acceleration", "leg_length", "profile", "ramping")

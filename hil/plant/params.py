@@ -94,9 +94,32 @@ class Sensors:
     accel_bias_sigma_mps2: float = field(metadata=POSITIVE)
     pressure_noise_Pa: float = field(metadata=POSITIVE)
     leg_length_noise_m: float = field(metadata=POSITIVE)
-    mru_heave_noise_m: float = field(metadata=POSITIVE)
-    mru_heave_error_fraction: float = field(metadata=POSITIVE)
-    mru_time_constant_s: float = field(metadata={"min": 1e-3})
+
+
+@dataclass(frozen=True)
+class MruPreset:
+    """One grade of motion reference unit, at full (ship) scale except its timing (see [mru] in the rig file)."""
+
+    angle_noise_deg: float = field(metadata=POSITIVE)  # roll/pitch error, white per output, 1 sigma
+    angle_bias_sigma_deg: float = field(metadata=POSITIVE)  # constant roll/pitch bias, drawn once per run
+    rate_noise_degps: float = field(metadata=POSITIVE)  # pitch-rate error, white per output, 1 sigma
+    heave_noise_m: float = field(metadata=POSITIVE)  # heave (and surge) error: X m ...
+    heave_noise_fraction: float = field(metadata={"min": 0.0, "max": 1.0})  # ... or Y of the amplitude, the larger
+    heave_error_time_constant_s: float = field(metadata={"min": 1e-3})  # the heave error is slow (Gauss-Markov)
+    heave_corner_period_s: float = field(metadata={"min": 1e-3})  # 2nd-order Butterworth high-pass of heave, surge
+    output_period_s: float = field(metadata={"min": 1e-6})  # at the rig: a whole number of control periods
+    latency_s: float = field(metadata={"min": 0.0})  # at the rig: a whole number of control periods
+
+
+@dataclass(frozen=True)
+class Mru:
+    """The simulated MRU (hil.plant.mru): where it sits, how it scales, its presets."""
+
+    froude_scale: float = field(metadata={"min": 1.0})  # full scale / rig: lengths / s, times / sqrt(s)
+    lever_arm_m: tuple[float, float]  # the MRU from joint 1, deck axes (x1 out, x2 up), rig scale
+    heave_rms_window_s: float = field(metadata={"min": 1e-3})  # full scale: the running RMS the % refers to
+    high_grade: MruPreset
+    mid_grade: MruPreset
 
 
 @dataclass(frozen=True)
@@ -126,6 +149,7 @@ class Rig:
     cylinders: Cylinders
     sensors: Sensors
     timing: Timing
+    mru: Mru | None = None  # [mru]: needed by platform.motion_source = "mru"
 
 
 REFERENCE_RIG_FILE = Path(__file__).resolve().parent.parent / "params" / "reference_rig.toml"

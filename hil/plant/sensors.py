@@ -2,7 +2,7 @@
 
 Sources (each its own stream, so adding one never shifts another's numbers): the telescope
 potentiometer, the pendulum gyro, the pendulum accelerometer, the pressure transducers, the
-platform's leg-length feedback, and the optional MRU. Encoders are exact up to their counts.
+platform's leg-length feedback, and the MRU (hil.plant.mru, when a scenario reads the deck from one). Encoders are exact up to their counts.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from numba.extending import register_jitable
 
 from . import dynamics as dyn
 from .model import LEVEL, DeckMotion, base_vector
+from .mru import NAN_READING, DeckTruth, MruModel, MruParams
 from .params import Sensors
 
 SOURCES = ("telescope_pot", "imu_gyro", "imu_accel", "pressure", "leg_length", "mru")
@@ -67,9 +68,9 @@ class NoiseStream:
 class SensorNoise:
     """Per-run noise state: the streams and the constant biases drawn from them at start."""
 
-    def __init__(self, seed: int, spec: Sensors, enabled: bool = True, mru_grade_heave: bool = False):
+    def __init__(self, seed: int, spec: Sensors, enabled: bool = True, mru: MruParams | None = None,
+                 control_dt_s: float = 0.005):
         self.enabled = enabled
-        self.mru = mru_grade_heave
         self.spec = spec
         self.streams = {name: NoiseStream(seed, name) for name in SOURCES}
         bias = self.streams
@@ -78,7 +79,8 @@ class SensorNoise:
             (spec.accel_bias_sigma_mps2 * bias["imu_accel"].normal(), spec.accel_bias_sigma_mps2 * bias["imu_accel"].normal())
             if enabled else (0.0, 0.0)
         )
-        self.mru_error_m = 0.0  # first-order Gauss-Markov state of the MRU heave error
+        # The MRU (its bias drawn here, from its own stream), or None: the deck is read from the legs.
+        self.mru = MruModel(mru, control_dt_s, self.streams["mru"] if enabled else None) if mru is not None else None
         self.faults = None  # a scenario's planned sensor faults (hil.plant.faults.SensorFaults), applied last
 
     def draw(self, source: str, sigma: float) -> float:
@@ -98,7 +100,7 @@ class Measurement(NamedTuple):
     specific_force_mps2: tuple[float, float]  # tangential, along the rod (toward P), pendulum IMU
     piston_pressure_Pa: tuple[float, float, float]
     leg_lengths_m: tuple[float, ...]  # platform leg-length feedback (6)
-    mru_heave_m: float  # MRU heave (only meaningful with the MRU option)
+    mru: tuple[float, ...]  # 6: the MRU's reading at its point (hil.plant.mru.MruReading); NaN without an MRU
 
 
 def sense(
@@ -114,8 +116,10 @@ def sense(
     leg_lengths_m: tuple[float, ...],
     dt_s: float,
     tilt: DeckMotion = LEVEL,
+    deck_truth: DeckTruth | None = None,
 ) -> Measurement:
-    """The sensors at state x; the pendulum IMU feels the absolute motion (heave and the deck's `tilt`)."""
+    """The sensors at state x; the pendulum IMU feels the absolute motion (heave and the deck's `tilt`); the MRU
+    (if any) reads `deck_truth`, the deck's in-plane motion at this period."""
     force = np.empty(2)
     dyn.imu_specific_force(x, u_applied, load_holding_open, base_vector(heave_accel_mps2, tilt), params,
                            spec.imu_distance_m, force)
@@ -127,14 +131,9 @@ def sense(
         noise.draw("telescope_pot", spec.telescope_noise_m), p0, p1, p2,
         noise.gyro_bias, noise.draw("imu_gyro", spec.gyro_noise_radps), noise.accel_bias[0], noise.accel_bias[1], a0, a1)
     legs = tuple(map(operator.add, leg_lengths_m, noise.draws("leg_length", spec.leg_length_noise_m, len(leg_lengths_m))))
-    if noise.mru:
-        # Slow MRU error: Gauss-Markov with stationary sigma = max(5 cm, 5 % of heave).
-        tau = spec.mru_time_constant_s
-        sigma = max(spec.mru_heave_noise_m, spec.mru_heave_error_fraction * abs(heave_m))
-        a = math.exp(-dt_s / tau)
-        noise.mru_error_m = a * noise.mru_error_m + math.sqrt(1.0 - a * a) * noise.draw("mru", sigma)
+    mru = tuple(noise.mru.sample(deck_truth)) if noise.mru is not None and deck_truth is not None else NAN_READING
     # Positional, in Measurement's field order (keywords cost ~1 us here).
-    m = Measurement(t_s, counts, joints, telescope, gyro, force, pressures, legs, heave_m + noise.mru_error_m)
+    m = Measurement(t_s, counts, joints, telescope, gyro, force, pressures, legs, mru)
     return noise.faults.apply(m) if noise.faults else m
 
 

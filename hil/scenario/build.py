@@ -25,7 +25,9 @@ from crane_controller.model import (
 )
 from crane_controller.trajectory import MinimumJerkMove, SwingFreeMove, hold
 from hil.config import ConfigError, merge
+from hil.plant import mru
 from hil.plant.model import PlantParams
+from hil.plant.mru import MruParams
 from hil.plant.params import REFERENCE_RIG_FILE, Rig, load_rig
 from hil.scenario.events import compose_motion, spec_name
 from hil.scenario.profile_files import load_mcap_record
@@ -49,6 +51,7 @@ class SessionSetup:
     move: MinimumJerkMove | SwingFreeMove
     initial_q: tuple[float, float, float, float]
     schedule: MotionSchedule | None = None  # the base profile and the scenario's inject/stop events
+    mru: MruParams | None = None  # platform.motion_source = "mru": the preset at the rig's scale
 
     @property
     def envelope(self) -> pm.Envelope:
@@ -201,11 +204,25 @@ def build(loaded: LoadedScenario) -> SessionSetup:
     if t.kind == "line":
         inverse_kinematics(rig, t.end_m, sc.plant.initial_q3_m, loaded.source)  # the end must be reachable too
     ctrl = controller_params(sc, rig)
-    return SessionSetup(
+    return SessionSetup(mru=mru_params(loaded, rig),
         loaded=loaded, rig=rig, plant=plant, plant_packed=plant.packed(), controller=ctrl,
         platform_geometry=geometry, profile=profile, move=plan_move(ctrl, move),
         initial_q=(q[0], q[1], q[2], math.radians(sc.plant.initial_q4_deg)), schedule=schedule,
     )
+
+
+def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:
+    """The scenario's MRU preset at the rig's scale (None: the deck is read from the legs)."""
+    sc = loaded.scenario
+    if sc.platform.motion_source != "mru":
+        return None
+    if rig.mru is None:
+        raise ConfigError(loaded.source, "platform.motion_source", "is \"mru\" but the rig file has no [mru] table")
+    try:
+        return mru.rig_params(rig.mru, sc.platform.mru_preset, 1.0 / rig.timing.control_rate_hz,
+                              rig.geometry.base_offset_m)
+    except mru.MruTimingError as exc:
+        raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
 
 
 def controller_design(setup: SessionSetup):

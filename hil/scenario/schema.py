@@ -45,6 +45,10 @@ class PlatformSpec:
     ramp_s: float = field(default=5.0, metadata={"min": 1e-3})  # smooth fade-in
     start_s: float = field(default=0.0, metadata={"min": 0.0})
     spec: ProfileSpec | None = None  # profile = "spec": any kind of platform_motion.profile_spec
+    # Where the controller's deck pose (surge, heave, pitch, their rates) comes from: the legs' forward kinematics,
+    # or the simulated MRU of the rig file's [mru] table with this preset (hil.plant.mru, docs/mru.md).
+    motion_source: Literal["legs", "mru"] = "legs"
+    mru_preset: Literal["high-grade", "mid-grade"] = "high-grade"
 
 
 @dataclass(frozen=True)
@@ -54,7 +58,12 @@ class PlantSpec:
     initial_q3_m: float = field(default=0.25, metadata={"min": 0.0})  # the start pose's telescope
     initial_q4_deg: float = field(default=0.0, metadata={"min": -90.0, "max": 90.0})  # payload released here, at rest
     sensor_noise: bool = True
-    mru_grade_heave: bool = False  # controller reads heave from an MRU-grade sensor, not leg lengths
+    mru_grade_heave: bool = False  # replaced by platform.motion_source = "mru": only false is accepted
+
+    def __post_init__(self) -> None:
+        if self.mru_grade_heave:
+            raise ValueError("mru_grade_heave was replaced by platform.motion_source = \"mru\" with "
+                             "platform.mru_preset = \"high-grade\" or \"mid-grade\" (docs/mru.md)")
 
 
 @dataclass(frozen=True)

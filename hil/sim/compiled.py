@@ -29,6 +29,7 @@ from crane_controller.controller import ControllerOutput
 from crane_controller.trajectory import ToolReference
 from hil.plant import dynamics as dyn
 from hil.plant import model as plant_model
+from hil.plant.mru import NAN_READING, deck_from_reading
 from hil.plant.sensors import Measurement, readings
 from hil.review.series import SessionSeries
 from hil.scenario.build import SessionSetup
@@ -39,6 +40,7 @@ from hil.sim.loop import (
     SimResult,
     Sink,
     Timings,
+    deck_truth,
     make_noise,
     measured_deck,
     transport_delay_steps,
@@ -66,8 +68,6 @@ def unsupported(setup: SessionSetup) -> list[str]:
         why.append("sensor faults")
     if transport_delay_steps(setup):
         why.append("a transport delay")
-    if sc.plant.mru_grade_heave:
-        why.append("MRU-grade heave")
     return why
 
 
@@ -109,11 +109,24 @@ class OpenLoop:
         else:
             legs = legs + 0.0  # sense adds draw() = 0.0 too
         self.legs_measured = legs.tolist()
-        # (surge, heave, phi) from the noisy legs, as hil.sim.loop.controller_inputs measures them.
-        measured = [measured_deck(setup.platform_geometry, row, plat.state(i).pose)
-                    for i, row in enumerate(self.legs_measured)]
-        self.deck_measured = np.array([(x, z, -pitch) for x, z, pitch in measured]).reshape(n, 3)
+        if noise.mru is not None:
+            # The MRU's readings, period by period as sense() takes them, and the deck the controller makes of them
+            # (hil.sim.loop.controller_inputs): pose and rates from the MRU, accelerations as given.
+            self.mru = [tuple(noise.mru.sample(deck_truth(plat.state(i)))) for i in range(n)]
+            moved = np.array([deck_from_reading(r, setup.mru) for r in self.mru]).reshape(n, 6)
+            self.deck_measured = np.ascontiguousarray(moved[:, 0:3])
+            self.rates[:n, 0], self.rates[:n, 2], self.rates[:n, 4] = moved[:, 4], moved[:, 3], moved[:, 5]
+        else:
+            self.mru = [NAN_READING] * n
+            # (surge, heave, phi) from the noisy legs, as hil.sim.loop.controller_inputs measures them.
+            measured = [measured_deck(setup.platform_geometry, row, plat.state(i).pose)
+                        for i, row in enumerate(self.legs_measured)]
+            self.deck_measured = np.array([(x, z, -pitch) for x, z, pitch in measured]).reshape(n, 3)
+        self._reference(k0, k1)
 
+    def _reference(self, k0: int, k1: int) -> None:
+        """The move's reference and planned lean over periods k0 .. k1 - 1."""
+        dt_c, n = self.setup.control_dt_s, k1 - k0
         # The move's reference and planned lean, each setpoint applied on its tick as run() does.
         rows = []
         for k in range(k0, k1):
@@ -213,7 +226,7 @@ def _emit(sink: Sink, k0: int, open_loop: OpenLoop, records: np.ndarray) -> None
         meas = Measurement(v[R_T], (int(v[R_COUNTS]), int(v[R_COUNTS + 1])), (v[R_JOINTS], v[R_JOINTS + 1]),
                            v[R_TELESCOPE], v[R_GYRO], (v[R_FORCE], v[R_FORCE + 1]),
                            (v[R_PRESSURE], v[R_PRESSURE + 1], v[R_PRESSURE + 2]), tuple(open_loop.legs_measured[i]),
-                           plat.heave_m + open_loop.noise.mru_error_m)
+                           open_loop.mru[i])
         u = (v[R_U], v[R_U + 1], v[R_U + 2])
         out = ControllerOutput(u, k, (v[R_X_REF], v[R_X_REF + 1]), (v[R_XD_REF], v[R_XD_REF + 1]),
                                (v[R_QD_REF], v[R_QD_REF + 1], v[R_QD_REF + 2]), v[R_LQR], v[R_LQR + 1], v[R_LQR + 2],

@@ -22,6 +22,7 @@ from hil.config import ConfigError
 from hil.plant import model as plant_model
 from hil.plant.faults import SensorFaults, sensor_fault_events
 from hil.plant.model import LEVEL, DeckMotion, PlantInputs, PlantTruth
+from hil.plant.mru import DeckTruth, deck_from_reading
 from hil.plant.sensors import Measurement, SensorNoise, sense
 from hil.scenario.build import SessionSetup
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
@@ -77,7 +78,8 @@ def transport_delay_steps(setup: SessionSetup) -> int:
 def make_noise(setup: SessionSetup) -> SensorNoise:
     """The run's sensor noise: one seeded stream per source (the same in every process layout)."""
     sc = setup.scenario
-    noise = SensorNoise(sc.seed, setup.rig.sensors, enabled=sc.plant.sensor_noise, mru_grade_heave=sc.plant.mru_grade_heave)
+    noise = SensorNoise(sc.seed, setup.rig.sensors, enabled=sc.plant.sensor_noise, mru=setup.mru,
+                        control_dt_s=setup.control_dt_s)
     faults = SensorFaults(sc.events, sc.seed, setup.rig.sensors.encoder_counts_per_rev)
     noise.faults = faults if faults else None
     return noise
@@ -85,10 +87,12 @@ def make_noise(setup: SessionSetup) -> SensorNoise:
 
 def sense_period(setup: SessionSetup, noise: SensorNoise, t_s: float, state: plant_model.PlantState,
                  u_applied: tuple[float, float, float], load_holding_open: bool, heave_m: float,
-                 heave_accel_mps2: float, leg_lengths_m: tuple[float, ...], tilt: DeckMotion = LEVEL) -> Measurement:
-    """The sensors at the start of a control period, with the command currently on the valves."""
+                 heave_accel_mps2: float, leg_lengths_m: tuple[float, ...], tilt: DeckMotion = LEVEL,
+                 deck_truth: DeckTruth | None = None) -> Measurement:
+    """The sensors at the start of a control period, with the command currently on the valves (the MRU, if any,
+    reads `deck_truth`)."""
     return sense(setup.plant_packed, setup.rig.sensors, noise, t_s, state.x, np.asarray(u_applied), load_holding_open,
-                 heave_m, heave_accel_mps2, leg_lengths_m, setup.control_dt_s, tilt)
+                 heave_m, heave_accel_mps2, leg_lengths_m, setup.control_dt_s, tilt, deck_truth)
 
 
 def platform_deck(plat: pm.PlatformState) -> DeckMotion:
@@ -130,6 +134,20 @@ def deck_feed_of_message(msg) -> DeckFeed:
                     msg.acceleration[4])
 
 
+def deck_truth(plat: pm.PlatformState) -> DeckTruth:
+    """The deck's in-plane motion an MRU reads, from a platform state."""
+    p, v = plat.pose, plat.velocity
+    return DeckTruth(p.x_m, p.z_m, p.pitch_rad, v.x_mps, v.z_mps, v.pitch_radps)
+
+
+def deck_truth_of_message(msg) -> DeckTruth:
+    """deck_truth of a platform/state message (pure heave if it carries no pose)."""
+    if len(msg.position) < 3 or len(msg.orientation_rpy) < 3 or len(msg.velocity) < 6:
+        return DeckTruth(0.0, msg.heave, 0.0, 0.0, msg.heave_rate, 0.0)
+    return DeckTruth(msg.position[0], msg.position[2], msg.orientation_rpy[1], msg.velocity[0], msg.velocity[2],
+                     msg.velocity[4])
+
+
 def measured_deck(geometry: pm.StewartGeometry, leg_lengths_m, commanded: pm.Pose) -> tuple[float, float, float]:
     """(surge, heave, pitch) of the platform from its (noisy) leg-length feedback.
 
@@ -145,10 +163,15 @@ def measured_deck(geometry: pm.StewartGeometry, leg_lengths_m, commanded: pm.Pos
 def controller_inputs(setup: SessionSetup, k: int, t_s: float, meas: Measurement,
                       heave_rate_mps: float, heave_accel_mps2: float, feed: DeckFeed = LEVEL_FEED) -> cc.ControllerInputs:
     """What the controller gets from a measurement and the platform's state at t (heave, and the rest of the
-    deck's in-plane motion in `feed`): pose from the leg feedback (or heave from the MRU), rates as given."""
+    deck's in-plane motion in `feed`): pose from the leg feedback, rates as given; or pose and rates from the MRU
+    (moved to the rotation centre, hil.plant.mru), accelerations as given."""
+    if setup.mru is not None:
+        surge, heave, phi, surge_rate, heave_rate, phi_rate = deck_from_reading(meas.mru, setup.mru)
+        return cc.ControllerInputs(t_s, k, meas.joint_angles_rad, meas.telescope_m, meas.gyro_radps,
+                                   meas.specific_force_mps2, meas.piston_pressure_Pa, heave, heave_rate,
+                                   heave_accel_mps2, surge, surge_rate, feed.surge_accel_mps2, phi, phi_rate,
+                                   -feed.pitch_accel_radps2)
     surge, heave_meas, pitch = measured_deck(setup.platform_geometry, meas.leg_lengths_m, feed.pose)
-    if setup.scenario.plant.mru_grade_heave:
-        heave_meas = meas.mru_heave_m
     # Positional, in ControllerInputs' field order (keywords cost ~1 us on this path); phi = -pitch.
     return cc.ControllerInputs(t_s, k, meas.joint_angles_rad, meas.telescope_m, meas.gyro_radps,
                                meas.specific_force_mps2, meas.piston_pressure_Pa, heave_meas, heave_rate_mps,
@@ -219,7 +242,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
         tilt_next = platform_deck(plat_next)
         t0 = perf()
         meas = sense_period(setup, noise, t, state, u_applied, True, plat.heave_m, plat.heave_accel_mps2,
-                            plat.leg_lengths_m, tilt)
+                            plat.leg_lengths_m, tilt, deck_truth(plat))
         t1 = perf()
         inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2, deck_feed(plat))
         if k in setpoints:  # a scenario's setpoint: the same tick as the controller service

@@ -47,6 +47,7 @@ from hil.session.lockstep import (
 )
 from hil.sim.loop import (
     advance_plant,
+    deck_truth_of_message,
     make_noise,
     sense_period,
     transport_delay_steps,
@@ -136,7 +137,8 @@ class Plant:
     # -- one period -------------------------------------------------------------------------
     def sense_and_publish(self, k: int, t: float, plat: PlatformState):
         meas = sense_period(self.setup, self.noise, t, self.state, self.u_applied, self.lhv_open,
-                            plat.heave, plat.heave_accel, tuple(plat.leg_length), codec.deck_of(plat))
+                            plat.heave, plat.heave_accel, tuple(plat.leg_length), codec.deck_of(plat),
+                            deck_truth_of_message(plat))
         self.meas_pub.put(codec.plant_measurement(self.svc.header(t, k, "plant/measurement"), meas, str(self.safety.arm)))
         for ev in sensor_fault_events(self.noise.faults, t):  # after the measurement: never in its way
             self.svc.event(ev.kind, ev.detail, t)
@@ -517,7 +519,7 @@ class RealTimePlant:
                                         first.heave_accel, plat.heave_accel, switch, codec.deck_of(first), codec.deck_of(plat))
         tilt = codec.deck_of(plat)
         meas = sense_period(svc.setup, plant.noise, t, plant.state, plant.u_applied, plant.lhv_open,
-                            plat.heave, plat.heave_accel, tuple(plat.leg_length), tilt)
+                            plat.heave, plat.heave_accel, tuple(plat.leg_length), tilt, deck_truth_of_message(plat))
         publish_ns = time.time_ns()
         plant.meas_pub.put(codec.plant_measurement(codec.header(t, k, svc.boot, publish_ns, "plant/measurement"), meas, str(plant.safety.arm)))
         self.meas_publish_ns[k] = publish_ns  # the controller's answer is timed from here
