@@ -11,6 +11,11 @@ in-plane rotation by phi = -pitch, p = [surge, heave] (docs/conventions.md, "Fra
 and per axis (horizontal, vertical) only where that axis's RMS(D) is at least 1 mm, else its residual in
 mm. For pure heave D = [0, heave], so the vertical part is the heave-compensation efficiency.
 
+The deck pose the controller is given limits what any tracking can reach: with the MRU as the motion source
+(hil.plant.mru), `pose_error_at_tool` is where a perfectly tracking crane would put the tool from that
+measured pose (its heave, surge and angle errors, the filter's and the latency's included) minus x_ref,W, and
+the preset's ceiling is 1 - RMS(|that|) / RMS(|D|).
+
 A planar crane cannot act out of its plane: the tool's displacement along the platform's y (sway, and what
 roll and yaw turn out of the plane, by the full rigid transform of pose.py) is reported apart, as RMS.
 """
@@ -66,3 +71,36 @@ def motion_metrics(tool_global_m: np.ndarray, tool_local_m: np.ndarray, x_ref_w:
     y = out_of_plane_m(tool_local_m, deck_pose, base_offset_m)
     out["C_motion_out_of_plane_rms_mm"] = 1000.0 * _rms(y) if not math.isnan(_rms(y)) else None
     return out
+
+
+def pose_error_at_tool(x_ref_w: np.ndarray, deck_pose: np.ndarray, deck_measured: np.ndarray,
+                       base_offset_m: tuple[float, float]) -> np.ndarray:
+    """(n, 2) tool error in W of a crane that holds x_ref_w exactly in the deck frame the measured pose gives:
+    x_L = R(phi_m)^T (x_ref,W - p_m + r0) - r0 (the controller's mapping), put back on the true deck,
+    R(phi) (x_L + r0) - r0 + p, less x_ref,W. deck_measured: (n, 3) surge, heave, phi."""
+    ref = np.broadcast_to(np.asarray(x_ref_w, dtype=float), (len(deck_pose), 2))
+    r0 = np.asarray(base_offset_m, dtype=float)
+    cm, sm = np.cos(deck_measured[:, 2]), np.sin(deck_measured[:, 2])
+    w0, w1 = ref[:, 0] - deck_measured[:, 0] + r0[0], ref[:, 1] - deck_measured[:, 1] + r0[1]
+    l0, l1 = cm * w0 + sm * w1, -sm * w0 + cm * w1  # x_L + r0
+    phi = -deck_pose[:, 4]
+    c, s = np.cos(phi), np.sin(phi)
+    return np.column_stack([c * l0 - s * l1 - r0[0] + deck_pose[:, 0] - ref[:, 0],
+                            s * l0 + c * l1 - r0[1] + deck_pose[:, 2] - ref[:, 1]])
+
+
+def pose_ceiling_metrics(tool_global_m: np.ndarray, x_ref_w: np.ndarray, deck_pose: np.ndarray,
+                         deck_measured: np.ndarray, base_offset_m: tuple[float, float]) -> dict:
+    """The C_mru_* metrics: the ceiling the measured pose allows, and the residual against it."""
+    d_rms = _rms(np.linalg.norm(deck_deviation(x_ref_w, deck_pose, base_offset_m), axis=1))
+    err = pose_error_at_tool(x_ref_w, deck_pose, deck_measured, base_offset_m)
+    err_rms = _rms(np.linalg.norm(err, axis=1))
+    e = tool_global_m - np.broadcast_to(np.asarray(x_ref_w, dtype=float), tool_global_m.shape)
+    residual = _rms(np.linalg.norm(e, axis=1))
+    return {
+        "C_mru_ceiling": 1.0 - err_rms / d_rms if d_rms > 0.0 else None,
+        "C_mru_tool_error_rms_mm": 1000.0 * err_rms,  # the pose error seen at the tool
+        "C_mru_tool_error_horizontal_rms_mm": 1000.0 * _rms(err[:, 0]),
+        "C_mru_tool_error_vertical_rms_mm": 1000.0 * _rms(err[:, 1]),
+        "C_mru_residual_over_ceiling": residual / err_rms if err_rms > 0.0 else None,  # the target: <= 1.5
+    }

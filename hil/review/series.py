@@ -1,12 +1,15 @@
 """A session as named numpy columns, whether collected in memory or read from a recording (load_session)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from hil.plant import mru
+from hil.plant.mru import MruParams, deck_from_reading
 from hil.recording.reader import open_recording
 from hil.recording.session_file import METADATA_NAME, RecordingError
 from hil.scenario.schema import Scenario
@@ -29,6 +32,8 @@ class SessionSeries:
     valve_scale: np.ndarray
     deck_pose: np.ndarray  # (n, 6) the platform's pose: surge, sway, heave m; roll, pitch, yaw rad (pose.py)
     base_offset_m: tuple[float, float]  # r0: joint 1 from the platform's rotation centre, deck axes (the rig's)
+    # platform.motion_source = "mru": (n, 3) surge m, heave m, phi rad the controller took from the MRU; else None
+    deck_measured: np.ndarray | None = None
 
 
 # A collected row: t | q 4 | tool_global 2 | tool_local 2 | heave | x_ref 2 | lqr 3 | q4 estimate | u 3 | valve scale
@@ -39,10 +44,12 @@ ROW_WIDTH = 26
 class SeriesCollector:
     """A Sink that keeps the columns metrics need (the 'metrics only' mode for sweeps), up to n periods."""
 
-    def __init__(self, n: int, base_offset_m: tuple[float, float]):
+    def __init__(self, n: int, base_offset_m: tuple[float, float], mru: MruParams | None = None):
         self._cap = n
         self.base_offset_m = (float(base_offset_m[0]), float(base_offset_m[1]))
         self._rows: list[tuple] = []  # one flat tuple per period: appending is cheaper than numpy row writes
+        self._mru = mru  # the session's MRU: the deck the controller took from it is kept too
+        self._deck_measured: list[tuple] = []
 
     @property
     def n(self) -> int:
@@ -56,9 +63,14 @@ class SeriesCollector:
         self._rows.append((p.t_s, *tr.q, *tr.tool_global, *tr.tool_local, p.platform.heave_m, *c.x_ref, c.lqr_accel,
                            c.lqr_velocity, c.lqr_offset, c.q4_estimate, *c.u, c.valve_scale,
                            *p.platform.pose.as_tuple()))
+        if self._mru is not None:
+            self._deck_measured.append(deck_from_reading(p.measurement.mru, self._mru)[0:3])
 
     def series(self) -> SessionSeries:
-        return series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH), self.base_offset_m)
+        s = series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH), self.base_offset_m)
+        if self._mru is None:
+            return s
+        return dataclasses.replace(s, deck_measured=np.array(self._deck_measured, dtype=np.float64).reshape(-1, 3))
 
 
 def series_of_rows(a: np.ndarray, base_offset_m: tuple[float, float]) -> SessionSeries:
@@ -105,8 +117,25 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
         valve_scale=np.asarray(cs["valve_scale"][:n]),
         deck_pose=_deck_pose(rec, keys.topic(session, "platform/state"), t, np.asarray(ps["heave"][:n])),
         base_offset_m=_base_offset_m(config),
+        deck_measured=_deck_measured(rec, keys.topic(session, "plant/measurement"), scenario, config, n),
     )
     return series, scenario, config, rec
+
+
+def _deck_measured(rec, topic: str, scenario: Scenario, config: dict, n: int) -> np.ndarray | None:
+    """The deck the controller took from the MRU (the recorded readings moved as it moved them), or None."""
+    from hil.config import load_typed
+    from hil.plant.params import Rig
+
+    if scenario.platform.motion_source != "mru" or topic not in rec.topics:
+        return None
+    readings = np.asarray(rec.stream(topic)["mru"][:n])
+    rig = load_typed(Rig, config["rig"], source="recording metadata")
+    if rig.mru is None or readings.ndim != 2 or readings.shape[1:] != (6,) or len(readings) < n:
+        return None
+    params = mru.rig_params(rig.mru, scenario.platform.mru_preset, 1.0 / rig.timing.control_rate_hz,
+                            rig.geometry.base_offset_m)
+    return np.array([deck_from_reading(r, params)[0:3] for r in readings.tolist()], dtype=np.float64).reshape(-1, 3)
 
 
 def _deck_pose(rec, topic: str, t: np.ndarray, heave_m: np.ndarray) -> np.ndarray:

@@ -208,14 +208,15 @@ def _compiled_periods(digest: str):
 _periods = _compiled_periods(sources_digest())
 
 
-def series_of(records: np.ndarray, deck_pose: np.ndarray, base_offset_m: tuple[float, float]) -> SessionSeries:
-    """The series metrics read, from the periods' records and the platform's poses."""
+def series_of(records: np.ndarray, deck_pose: np.ndarray, base_offset_m: tuple[float, float],
+              deck_measured: np.ndarray | None = None) -> SessionSeries:
+    """The series metrics read, from the periods' records and the platform's poses (and the MRU's deck)."""
     tr = records[:, R_TRUTH:]
     col = lambda a: np.ascontiguousarray(a)  # noqa: E731 (columns as the collector gives them: contiguous)
     return SessionSeries(col(records[:, R_T]), col(tr[:, 0:4]), col(tr[:, 10:12]), col(tr[:, 8:10]), col(tr[:, 23]),
                          col(records[:, R_X_REF:R_X_REF + 2]), col(records[:, R_LQR]), col(records[:, R_LQR + 1]),
                          col(records[:, R_LQR + 2]), col(records[:, R_Q4E]), col(records[:, R_U:R_U + 3]),
-                         col(records[:, R_SCALE]), deck_pose, base_offset_m)
+                         col(records[:, R_SCALE]), deck_pose, base_offset_m, deck_measured)
 
 
 def _emit(sink: Sink, k0: int, open_loop: OpenLoop, records: np.ndarray) -> None:
@@ -247,6 +248,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
     u = np.zeros(3)  # the command on the valves
     records = np.empty((n, RECORD_WIDTH))
     deck_pose = np.empty((n, 6))
+    deck_measured = np.empty((n, 3))  # what the controller took as the deck's (surge, heave, phi)
     spec = setup.rig.sensors
     counts_per_rad = spec.encoder_counts_per_rev / (2.0 * math.pi)
     open_loop = OpenLoop(setup)
@@ -266,6 +268,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
         t1 = perf()
         ol = open_loop
         deck_pose[k0:k1] = ol.pose
+        deck_measured[k0:k1] = ol.deck_measured
         ctrl, failed = _periods(
             k0, x, u, ctrl, design, params, setup.plant_dt_s, setup.rig.timing.substeps, dt_c, ol.base, ol.heave_m,
             ol.deck_angle_rad, ol.surge_m, ol.rates, ol.deck_measured, ol.reference, ol.draws,
@@ -286,4 +289,5 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
     timings.wall_s = perf() - wall0
     timings.simulated_s = n * dt_c
     r0 = setup.plant.rig.geometry.base_offset_m  # the plant's truth (its rig may be patched apart)
-    return SimResult(n, timings), series_of(records, deck_pose, (float(r0[0]), float(r0[1])))
+    return SimResult(n, timings), series_of(records, deck_pose, (float(r0[0]), float(r0[1])),
+                                            deck_measured if setup.mru is not None else None)

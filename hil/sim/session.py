@@ -60,7 +60,7 @@ def simulate(loaded: LoadedScenario, out: Path | None, progress=None, compiled: 
             result, series = played
             return SimOutcome(result, metrics_mod.compute(series, setup.scenario, period), None)
         collector = SeriesCollector(int(round(setup.scenario.duration_s / setup.control_dt_s)) + 1,
-                                    setup.plant.rig.geometry.base_offset_m)
+                                    setup.plant.rig.geometry.base_offset_m, setup.mru)
         result = run(setup, collector, progress)
         return SimOutcome(result, metrics_mod.compute(collector.series(), setup.scenario, period), None)
     out.parent.mkdir(parents=True, exist_ok=True)
