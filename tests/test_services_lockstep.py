@@ -26,7 +26,7 @@ DATA_FIELDS = {
     "controller/status": ("x_ref", "xd_ref", "qd_ref", "lqr_accel", "lqr_velocity", "lqr_offset", "q4_estimate",
                           "q4_rate_estimate", "tool_measured", "valve_scale"),
     "plant/measurement": ("encoder_counts", "joint_angle", "telescope_position", "pendulum_gyro_rate",
-                          "pendulum_specific_force", "p_piston", "platform_leg_length"),
+                          "pendulum_specific_force", "p_piston", "platform_leg_length", "mru"),
 }
 
 pytestmark = pytest.mark.slow
@@ -43,6 +43,11 @@ def run_hil(*args: str, timeout_s: float = 40.0) -> tuple[int, str, str]:
     proc = subprocess.run([sys.executable, "-m", "hil.cli.main", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout_s)
     return proc.returncode, proc.stdout, proc.stderr
+
+
+def same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal element for element; NaN equals NaN (the MRU's reading of a session without one)."""
+    return np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f")
 
 
 def fields(path: Path, stream: str) -> dict[str, np.ndarray]:
@@ -67,10 +72,10 @@ def test_lockstep_is_deterministic_and_equals_hil_sim(tmp_path):
         assert len(a["header.seq"]) == 600
         assert list(a["header.seq"]) == list(range(600))  # seq from 0, no gaps
         for name in a:
-            assert np.array_equal(a[name], b[name]), f"{stream}.{name} differs between two lockstep runs"
+            assert same(a[name], b[name]), f"{stream}.{name} differs between two lockstep runs"
             if name == "header.seq" or stream == "plant/measurement" and name == "arm_state":
                 continue
-            assert np.array_equal(a[name], sim[name]), f"{stream}.{name} differs from hil sim"
+            assert same(a[name], sim[name]), f"{stream}.{name} differs from hil sim"
     # The recorder reported its file as it grew (recorder/status, 2 Hz), and it is in the file too.
     rec = open_recording(paths[0])
     status = rec.stream("hil/local/recorder/status")
@@ -82,14 +87,15 @@ def test_lockstep_is_deterministic_and_equals_hil_sim(tmp_path):
     assert set(status["lost"]) == {0} and set(status["dropped"]) == {0}
 
 
-def test_lockstep_plays_a_pitching_surging_deck_as_hil_sim(tmp_path):
+@pytest.mark.parametrize("scenario", ["paper-c-pitch-surge", "paper-c-pitch-mru-mid-grade"])
+def test_lockstep_plays_a_pitching_surging_deck_as_hil_sim(tmp_path, scenario):
     """The deck's whole in-plane motion through the services (platform/state carries the pose, the adapter's plant
-    feels it, the controller measures it from the legs): the same numbers as `hil sim`'s compiled loop."""
+    feels it, the controller measures it from the legs or from the adapter's MRU on plant/measurement): the same
+    numbers as `hil sim`'s compiled loop."""
     short = ["--set", "duration_s=2.0"]
-    code, out, err = run_hil("run", "paper-c-pitch-surge", "--mode", "lockstep", "--out", str(tmp_path / "run.mcap"),
-                             *short)
+    code, out, err = run_hil("run", scenario, "--mode", "lockstep", "--out", str(tmp_path / "run.mcap"), *short)
     assert code == 0, out + err
-    code, out, err = run_hil("sim", "paper-c-pitch-surge", "--out", str(tmp_path / "sim.mcap"), "--quiet", *short)
+    code, out, err = run_hil("sim", scenario, "--out", str(tmp_path / "sim.mcap"), "--quiet", *short)
     assert code == 0, out + err
     for stream in DATA_FIELDS:
         a, sim = fields(tmp_path / "run.mcap", stream), fields(tmp_path / "sim.mcap", stream)
@@ -97,7 +103,7 @@ def test_lockstep_plays_a_pitching_surging_deck_as_hil_sim(tmp_path):
         for name in a:
             if name == "header.seq" or stream == "plant/measurement" and name == "arm_state":
                 continue
-            assert np.array_equal(a[name], sim[name]), f"{stream}.{name} differs from hil sim"
+            assert same(a[name], sim[name]), f"{stream}.{name} differs from hil sim"
 
 
 @pytest.mark.parametrize("link", ["peer", "mesh"])

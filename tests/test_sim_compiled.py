@@ -19,7 +19,7 @@ from hil.sim.session import simulate
 
 def python_series(setup):
     collector = SeriesCollector(int(round(setup.scenario.duration_s / setup.control_dt_s)) + 1,
-                                setup.plant.rig.geometry.base_offset_m)
+                                setup.plant.rig.geometry.base_offset_m, setup.mru)
     sim.run(setup, collector)
     return collector.series()
 
@@ -28,6 +28,7 @@ def assert_same_series(a, b):
     for f in dataclasses.fields(a):
         x, y = np.asarray(getattr(a, f.name)), np.asarray(getattr(b, f.name))
         assert x.shape == y.shape and np.array_equal(x, y), f"{f.name} differs by {np.max(np.abs(x - y))}"
+    assert (a.deck_measured is None) == (b.deck_measured is None)
 
 
 @pytest.mark.parametrize("name, overrides", [
@@ -38,6 +39,9 @@ def assert_same_series(a, b):
     ("paper-c-irregular", ["duration_s=3"]),  # a spec profile (multisine sea)
     ("paper-c", ["duration_s=3", "plant.sensor_noise=false"]),
     ("paper-c-pitch-surge", ["duration_s=3"]),  # the deck's whole in-plane motion, measured from the legs
+    ("paper-c-pitch-mru-high-grade", ["duration_s=3"]),  # ... from an MRU, read every period
+    ("paper-c-pitch-mru-mid-grade", ["duration_s=3", "platform.spec.tilt.surge_amplitude_m=0.05"]),  # every 2nd, late
+    ("paper-c-pitch-mru-mid-grade", ["duration_s=2", "plant.sensor_noise=false"]),  # the filter and delay alone
 ])
 def test_compiled_loop_gives_the_python_loops_series_bit_for_bit(name, overrides):
     setup = build(load_scenario(name, overrides))
@@ -61,7 +65,6 @@ def test_compiled_loop_plays_a_pitching_deck_and_a_setpoint_event_bit_for_bit():
 @pytest.mark.parametrize("name, overrides, why", [
     ("paper-c-sea-change", [], "sensor faults"),
     ("paper-c", ["duration_s=0.5", "transport.delay_s=0.002"], "a transport delay"),
-    ("paper-c", ["duration_s=0.5", "plant.mru_grade_heave=true"], "MRU-grade heave"),
 ])
 def test_what_the_compiled_loop_cannot_play_falls_back_to_the_python_loop(name, overrides, why):
     loaded = load_scenario(name, overrides)
