@@ -54,11 +54,11 @@ def sine_response(p: mru.MruParams, period_s: float, n_periods: int = 12) -> tup
 @pytest.mark.parametrize("period_ratio", [0.2, 1.0, 3.0])
 def test_the_heave_filter_is_the_2nd_order_butterworth_high_pass(period_ratio):
     """At wave periods it leads and loses amplitude as s^2 / (s^2 + sqrt(2) wc s + wc^2) says (bilinear: to 1e-3)."""
-    p = params(heave_corner_period_s=20.0)
-    period = 20.0 * period_ratio
-    gain, phase = sine_response(p, period, n_periods=max(12, int(120 / period)))
+    p = params(heave_corner_period_s=2.0)
+    period = 2.0 * period_ratio
+    gain, phase = sine_response(p, period, n_periods=max(12, int(20 / period)))
     s = 1j * 2 * math.pi / period
-    wc = 2 * math.pi / 20.0
+    wc = 2 * math.pi / 2.0
     h = s * s / (s * s + math.sqrt(2) * wc * s + wc * wc)
     assert gain == pytest.approx(abs(h), abs=2e-3)
     assert phase == pytest.approx(np.angle(h), abs=2e-3)
@@ -74,11 +74,11 @@ def test_latency_and_output_rate_hold_the_reading():
 
 
 def test_heave_noise_is_x_m_or_y_percent_of_the_amplitude_whichever_is_larger():
-    tau = params().heave_error_time_constant_s
+    tau = 0.05  # a fast error: many independent samples in a short run
     for amplitude, expected in ((0.0, 0.005), (0.01, 0.005), (0.4, 0.05 * 0.4)):
-        p = params(heave_corner_period_s=1e9, latency_periods=0, heave_rms_window_s=2.0)
+        p = params(heave_corner_period_s=1e9, latency_periods=0, heave_rms_window_s=2.0, heave_error_time_constant_s=tau)
         model = mru.MruModel(p, DT, NoiseStream(5, "mru"))
-        n = int(2000 * tau / DT) // 10
+        n = int(600 * tau / DT)
         w = 2 * math.pi / 1.0
         errors = [model.sample(mru.DeckTruth(0.0, amplitude * math.sin(w * k * DT), 0.0, 0.0, 0.0, 0.0)).heave_m
                   - amplitude * math.sin(w * k * DT) for k in range(n)]
