@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hil.mavlink import frames, ids
+from hil.mavlink import dialect, frames, ids
 from hil.mavlink import watchdog as wd
 from hil.mavlink.link import Fault, LinkConfig, RigLink, Sample
 from hil.mavlink.peer import ClockOffset
@@ -175,3 +175,15 @@ def test_quaternion_round_trip_and_ned_attitude():
     assert frames.euler_from_quaternion(frames.quaternion_from_euler(e)) == pytest.approx(tuple(e))
     w, x, y, z = frames.quaternion_from_euler(frames.Euler(0.0, 0.0, math.pi / 2))  # yaw 90 deg about down
     assert (w, x, y, z) == pytest.approx((math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)))
+
+
+def test_rig_mru_carries_the_mru_reading_bit_for_bit():
+    """RIG_MRU's doubles are the measurement's MRU reading exactly; a sample without one reads NaN."""
+    from hil.mavlink.link import mru_of
+
+    m = dialect.module()
+    mav = m.MAVLink(None, srcSystem=ids.RIG_SYSID, srcComponent=ids.RIG_COMPID)
+    reading = (0.0123456789, -0.1234567890123, 0.00349, 0.1, -0.2, 0.031)
+    msg = mav.parse_char(m.MAVLink_rig_mru_message(5000, *reading).pack(mav))
+    assert msg.get_type() == "RIG_MRU" and mru_of(msg, 5000) == reading
+    assert all(math.isnan(v) for v in mru_of(msg, 5005)) and all(math.isnan(v) for v in mru_of(None, 5000))

@@ -22,6 +22,7 @@ import platform_motion as pm
 from hil.mavlink import dialect, frames, ids
 from hil.mavlink import watchdog as wd
 from hil.plant import model as plant_model
+from hil.plant.mru import DeckTruth
 from hil.scenario.build import SessionSetup
 from hil.sim.loop import advance_plant, make_noise, sense_period, warm_plant
 
@@ -206,6 +207,8 @@ class RigEmulator:
                                 list(truth.payload_global), list(truth.spool), list(truth.p_piston),
                                 list(truth.cylinder_position), plat.pose.z_m, plat.heave_rate_mps, plat.heave_accel_mps2,
                                 list(u_applied), int(lhv_open))
+        if self.noise.mru is not None:  # the scenario's MRU (doubles: its reading goes on bit for bit)
+            self.mav.rig_mru_send(us, *meas.mru)
         self.mav.rig_joint_sensors_send(us, list(meas.encoder_counts), meas.telescope_m, list(meas.piston_pressure_Pa),
                                         k & 0xFFFFFFFF)
         if self.platform_conn is not None:  # the Stewart controller reports the pose it holds
@@ -263,7 +266,8 @@ class RigEmulator:
             self._switch_s = None
             legs = pm.leg_lengths(geometry, plat.pose)
             meas = sense_period(s, self.noise, t, self.state, u_now, lhv_now, plat.pose.z_m, plat.heave_accel_mps2,
-                                legs, tilt)
+                                legs, tilt, DeckTruth(plat.pose.x_m, plat.pose.z_m, plat.pose.pitch_rad,
+                                                      plat.velocity.x_mps, plat.velocity.z_mps, plat.velocity.pitch_radps))
             truth = plant_model.truth(s.plant_packed, self.state, plat.pose.z_m, tilt.angle_rad, tilt.surge_m)
             self.send_sample(t, meas, plat, k, truth, u_now, lhv_now)
             if t >= next_heartbeat:

@@ -3,7 +3,7 @@
   heave_rig: the crane rig's MAVLink 2 dialect (docs/rig-interface.md is its spec).
 
   Only what common.xml has no message for: the crane's joint sensors and chamber pressures,
-  the Stewart platform's leg-length feedback, and the rig's own valve/watchdog status.
+  the Stewart platform's leg-length feedback, the deck's MRU, and the rig's own valve/watchdog status.
   Everything else (HIGHRES_IMU, LOCAL_POSITION_NED, ATTITUDE, SET_ACTUATOR_CONTROL_TARGET,
   SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG/ACK, HEARTBEAT, TIMESYNC) is common.xml.
   RIG_TRUTH is the emulator's ground truth (validation only).
@@ -73,6 +73,16 @@
       <field type="float" name="heave_accel_mps2" units="m/s/s">The heave acceleration the plant felt.</field>
       <field type="float[3]" name="valve_applied">Spool commands on the valves at the sample time, -1..1 (0 unless ARMED).</field>
       <field type="uint8_t" name="load_holding_open">1 while the load-holding valves are open.</field>
+    </message>
+    <message id="53104" name="RIG_MRU">
+      <description>The deck's motion reference unit (MRU) at its own point on the deck, one per rig sample when the rig has one (sent before the sample's RIG_JOINT_SENSORS). The crane's plane axes, not NED: surge forward, heave up, pitch positive bow down (the platform frame B's pitch); the controller moves it to the crane's base with the rig file's lever arm. Its time_usec is the sample's; the reading itself may be older (the MRU's latency).</description>
+      <field type="uint64_t" name="time_usec" units="us">Sample time, rig clock (the sample's time_usec).</field>
+      <field type="double" name="surge_m" units="m">Surge of the MRU's point from neutral, forward.</field>
+      <field type="double" name="heave_m" units="m">Heave of the MRU's point from neutral, up (high-passed, as an MRU's is).</field>
+      <field type="double" name="pitch_rad" units="rad">Pitch, platform frame B.</field>
+      <field type="double" name="surge_rate_mps" units="m/s">Surge rate.</field>
+      <field type="double" name="heave_rate_mps" units="m/s">Heave rate, up.</field>
+      <field type="double" name="pitch_rate_radps" units="rad/s">Pitch rate, platform frame B.</field>
     </message>
   </messages>
 </mavlink>

@@ -22,6 +22,13 @@ from hil.plant.mru import NAN_READING
 from hil.plant.sensors import Measurement
 
 
+def mru_of(msg, time_usec: int) -> tuple[float, ...]:
+    """A RIG_MRU of this sample as the measurement's MRU reading (NaN when the sample has none)."""
+    if msg is None or msg.time_usec != time_usec:
+        return NAN_READING
+    return (msg.surge_m, msg.heave_m, msg.pitch_rad, msg.surge_rate_mps, msg.heave_rate_mps, msg.pitch_rate_radps)
+
+
 class RigTruth(NamedTuple):
     """RIG_TRUTH: the emulator's ground truth of a sample (validation only, never a control input)."""
 
@@ -103,6 +110,7 @@ class RigLink(MavlinkPeer):
         self._imu = None
         self._legs = None
         self._truth = None
+        self._mru = None
         self.pending: dict[int, _Pending] = {}
         self.rig_status: RigStatus | None = None
         self.faulted: set[str] = set()  # latched until the condition clears
@@ -138,6 +146,8 @@ class RigLink(MavlinkPeer):
             self._legs = msg
         elif kind == "RIG_TRUTH":
             self._truth = msg
+        elif kind == "RIG_MRU":
+            self._mru = msg
         elif kind == "RIG_JOINT_SENSORS":
             return self._sample(msg)
         elif kind == "HEARTBEAT":
@@ -174,7 +184,7 @@ class RigLink(MavlinkPeer):
             telescope_m=float(joints.telescope_m), gyro_radps=pend.gyro_radps,
             specific_force_mps2=pend.specific_force_mps2,
             piston_pressure_Pa=tuple(float(p) for p in joints.piston_pressure_pa),
-            leg_lengths_m=tuple(float(x) for x in legs.leg_length_m), mru=NAN_READING,  # the link carries no MRU yet
+            leg_lengths_m=tuple(float(x) for x in legs.leg_length_m), mru=mru_of(self._mru, joints.time_usec),
         )
         rig_ns = int(joints.time_usec) * 1000
         local_ns = rig_ns - self.offset.offset_ns if self.offset is not None else time.time_ns()
