@@ -46,7 +46,7 @@ def fake_service(setup, sent: list):
 
 def measurement_payload(k: int, dt: float) -> bytes:
     m = Measurement(k * dt, (10, -20), (0.61, 1.02), 0.35, 0.01, (0.02, 9.8), (2.0e6, 3.0e6, 1.5e6),
-                    (1.71, 1.72, 1.73, 1.74, 1.75, 1.76), math.nan)
+                    (1.71, 1.72, 1.73, 1.74, 1.75, 1.76), (math.nan,) * 6)
     return codec.plant_measurement(codec.header(k * dt, k, "plant", 0, "plant/measurement"), m, "ARMED")
 
 

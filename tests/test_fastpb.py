@@ -53,13 +53,14 @@ def test_plant_state_round_trip(t, seq, boot, pub, q, qd, u, lhv, arm):
 
 
 @settings(max_examples=40)
-@given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text)
-def test_measurement_round_trip(counts, angles, gyro, pressures, legs, arm):
+@given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text,
+       vec(6))
+def test_measurement_round_trip(counts, angles, gyro, pressures, legs, arm, mru):
     payload = codec._plant_measurement(codec.header(0.5, 1, "b", 2, "plant/measurement"), counts, angles, gyro, gyro, angles,
-                                       pressures, legs, arm)
+                                       pressures, legs, arm, mru)
     msg = PlantMeasurement.FromString(payload)
     assert tuple(msg.encoder_counts) == counts and tuple(msg.joint_angle) == angles
-    assert tuple(msg.p_piston) == pressures and tuple(msg.platform_leg_length) == legs
+    assert tuple(msg.p_piston) == pressures and tuple(msg.platform_leg_length) == legs and tuple(msg.mru) == mru
     assert msg.telescope_position == gyro and msg.arm_state == arm
 
 
@@ -96,23 +97,27 @@ def test_nan_is_carried_not_hidden():
 
 
 @settings(max_examples=60)
-@given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text)
-def test_fixed_reader_gives_the_doubles_the_generated_class_reads(counts, angles, gyro, pressures, legs, arm):
-    m = Measurement(0.0, counts, angles, angles[0] * 2, gyro, (gyro, -gyro), pressures, legs, math.nan)
+@given(st.tuples(st.integers(-(2**40), 2**40), st.integers(-(2**40), 2**40)), vec(2), floats, vec(3), vec(6), text,
+       vec(6))
+def test_fixed_reader_gives_the_doubles_the_generated_class_reads(counts, angles, gyro, pressures, legs, arm, mru):
+    m = Measurement(0.0, counts, angles, angles[0] * 2, gyro, (gyro, -gyro), pressures, legs, mru)
     payload = codec.plant_measurement(codec.header(gyro, 7, "boot", 123, "plant/measurement"), m, arm)
-    read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
+    read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6,
+                        mru=6)
     msg = PlantMeasurement.FromString(payload)
     expected = (*msg.joint_angle, msg.telescope_position, msg.pendulum_gyro_rate, *msg.pendulum_specific_force,
-                *msg.p_piston, *msg.platform_leg_length)
+                *msg.p_piston, *msg.platform_leg_length, *msg.mru)
     assert read(payload) == expected
 
 
 def test_fixed_reader_refuses_other_layouts():
-    read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
-    m = Measurement(0.0, (1, 2), (0.1, 0.2), 0.3, 0.4, (0.5, 0.6), (1.0, 2.0, 3.0), (1.0,) * 6, math.nan)
+    read = fixed_reader(PlantMeasurement, joint_angle=2, pendulum_specific_force=2, p_piston=3, platform_leg_length=6,
+                        mru=6)
+    m = Measurement(0.0, (1, 2), (0.1, 0.2), 0.3, 0.4, (0.5, 0.6), (1.0, 2.0, 3.0), (1.0,) * 6, (math.nan,) * 6)
     payload = codec.plant_measurement(codec.header(0.5, 3, "b", 9, "plant/measurement"), m, "ARMED")
     assert read(payload) is not None
     assert read(PlantMeasurement.FromString(payload).SerializeToString()) is None  # upb's own field order
     assert read(b"") is None and read(payload[:20]) is None
-    wrong = fixed_reader(PlantMeasurement, joint_angle=3, pendulum_specific_force=2, p_piston=3, platform_leg_length=6)
+    wrong = fixed_reader(PlantMeasurement, joint_angle=3, pendulum_specific_force=2, p_piston=3, platform_leg_length=6,
+                         mru=6)
     assert wrong(payload) is None  # another shape: refused, not misread

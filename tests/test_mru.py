@@ -161,3 +161,16 @@ def test_noise_off_leaves_the_filter_and_the_delay_and_draws_nothing():
     assert model.stream is None and model.pitch_bias_rad == 0.0
     truth = mru.DeckTruth(0.0, 0.0, 0.01, 0.0, 0.0, 0.0)
     assert model.sample(truth).pitch_rad == 0.01
+
+
+def test_a_recording_gives_review_the_deck_the_controller_took_from_the_mru(tmp_path):
+    """The recorded plant/measurement's MRU, moved again by hil review, is the compiled loop's deck bit for bit."""
+    from hil.review.series import load_session
+    from hil.sim import compiled as sim_compiled
+    from hil.sim.session import simulate
+
+    loaded = load_scenario("paper-c-pitch-mru-mid-grade", ["duration_s=1.0"])
+    simulate(loaded, tmp_path / "mru.mcap")
+    series, *_ = load_session(tmp_path / "mru.mcap")
+    _, played = sim_compiled.run(build(loaded))
+    assert series.deck_measured is not None and np.array_equal(series.deck_measured, played.deck_measured)
