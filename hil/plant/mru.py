@@ -6,9 +6,10 @@ corner. Its roll and pitch carry white noise and a constant bias. It outputs at 
 after the instant it measured. Modelled here (docs/mru.md), per output instant, from the deck's true motion:
 
 - heave and surge at the MRU's own point (rigid body: p + R(phi) a - a, a the MRU from the rotation centre),
-  through a 2nd-order Butterworth high-pass (bilinear, at the output rate), plus a Gauss-Markov error whose
-  stationary sigma is "X m or Y % of the amplitude, whichever is larger", the amplitude sqrt(2) x the running
-  RMS of the true value (exponential window); their rates: the true rates through the same high-pass;
+  through a 2nd-order Butterworth high-pass (bilinear, at the output rate), plus a smooth slow error (2nd-order
+  Gauss-Markov) whose stationary sigma is "X m or Y % of the amplitude, whichever is larger", the amplitude
+  sqrt(2) x the running RMS of the true value (exponential window); their rates: the true rates through the same
+  high-pass plus the error's own rate (position and rate stay consistent);
 - pitch: true + bias + white noise; pitch rate: true + white noise;
 - zero-order hold between outputs; the reading a control period sees is the one output `latency` before.
 
@@ -154,21 +155,27 @@ class _HighPass:
 
 
 class _SlowError:
-    """Gauss-Markov error whose stationary sigma is max(floor, fraction x amplitude of the signal it rides on)."""
+    """A smooth slow error whose stationary sigma is max(floor, fraction x amplitude of the signal it rides on):
+    white noise through two first-order lags of the error's time constant (2nd-order Gauss-Markov, so the error
+    has a finite rate, as a real MRU's does), scaled to unit variance; returns (error, its rate)."""
 
     def __init__(self, params: MruParams, dt_s: float):
         self.floor, self.fraction = params.heave_noise_m, params.heave_noise_fraction
-        self.a = math.exp(-dt_s / params.heave_error_time_constant_s)
-        self.gain = math.sqrt(1.0 - self.a * self.a)
+        a = self.a = math.exp(-dt_s / params.heave_error_time_constant_s)
+        self.gain = math.sqrt(1.0 - a * a)
+        self.unit = (1.0 + a) / math.sqrt(1.0 + a * a)  # the second lag's output variance is (1 + a^2) / (1 + a)^2
         self.alpha = dt_s / (params.heave_rms_window_s + dt_s)
+        self.dt_s = dt_s
         self.mean_square = 0.0
-        self.error = 0.0
+        self.first = self.second = 0.0
 
-    def __call__(self, true_value: float, draw: float) -> float:
+    def __call__(self, true_value: float, draw: float) -> tuple[float, float]:
         self.mean_square += self.alpha * (true_value * true_value - self.mean_square)
         sigma = max(self.floor, self.fraction * math.sqrt(2.0 * self.mean_square))
-        self.error = self.a * self.error + self.gain * sigma * draw
-        return self.error
+        self.first = self.a * self.first + self.gain * sigma * draw
+        previous = self.second
+        self.second = self.a * self.second + (1.0 - self.a) * self.first
+        return self.unit * self.second, self.unit * (self.second - previous) / self.dt_s
 
 
 class MruModel:
@@ -194,10 +201,11 @@ class MruModel:
             draws = self.stream.normals(self.DRAWS) if self.stream is not None else [0.0] * self.DRAWS
             x, z, xd, zd = point_motion(truth, p.mru_offset_m)
             hx, hz, hxd, hzd = self._filters
-            surge = hx(x) + self._errors[0](x, draws[0])
-            heave = hz(z) + self._errors[1](z, draws[1])
+            surge_error, surge_error_rate = self._errors[0](x, draws[0])
+            heave_error, heave_error_rate = self._errors[1](z, draws[1])
             pitch = truth.pitch_rad + self.pitch_bias_rad + p.angle_noise_rad * draws[2]
-            self._held = (surge, heave, pitch, hxd(xd), hzd(zd), truth.pitch_rate_radps + p.rate_noise_radps * draws[3])
+            self._held = (hx(x) + surge_error, hz(z) + heave_error, pitch, hxd(xd) + surge_error_rate,
+                          hzd(zd) + heave_error_rate, truth.pitch_rate_radps + p.rate_noise_radps * draws[3])
         self._k += 1
         self._outputs.append(self._held)
         return MruReading(*self._outputs[0])
