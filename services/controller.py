@@ -101,12 +101,12 @@ class Controller:
         """First calls of the control law (caches, dispatch) on a throw-away state, before readiness."""
         import platform_motion as pm
         from hil.plant import model as plant_model
-        from hil.sim.loop import make_noise, sense_period
+        from hil.sim.loop import deck_truth, make_noise, sense_period
 
         s = self.svc.setup
         plat = pm.platform_state_at(s.profile, s.platform_geometry, 0.0)
         meas = sense_period(s, make_noise(s), 0.0, plant_model.initial_state(s.plant_packed, s.initial_q), (0.0,) * 3,
-                            True, plat.heave_m, plat.heave_accel_mps2, plat.leg_lengths_m)
+                            True, plat.heave_m, plat.heave_accel_mps2, plat.leg_lengths_m, deck_truth=deck_truth(plat))
         state = self.state
         for k in range(3):
             state, out = cc.step(self.design, state, controller_inputs(s, k, 0.0, meas, 0.0, 0.0))
