@@ -187,3 +187,41 @@ def test_rig_mru_carries_the_mru_reading_bit_for_bit():
     msg = mav.parse_char(m.MAVLink_rig_mru_message(5000, *reading).pack(mav))
     assert msg.get_type() == "RIG_MRU" and mru_of(msg, 5000) == reading
     assert all(math.isnan(v) for v in mru_of(msg, 5005)) and all(math.isnan(v) for v in mru_of(None, 5000))
+
+
+def test_the_rig_emulator_sends_its_mru_reading_as_rig_mru_over_udp():
+    """One sample of an MRU session through the emulator's real UDP socket (no loop, no clock): RIG_MRU arrives
+    with the sample's time and the measurement's reading, bit for bit, before its RIG_JOINT_SENSORS."""
+    import socket as socket_mod
+
+    from hil.mavlink.emulator import PlatformSetpoint, RigEmulator
+    from hil.mavlink.link import mru_of
+    from hil.plant import model as plant_model
+    from hil.plant.mru import DeckTruth
+    from hil.scenario.build import build
+    from hil.scenario.schema import load_scenario
+    from hil.sim.loop import sense_period
+
+    with socket_mod.socket(socket_mod.AF_INET, socket_mod.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    setup = build(load_scenario("paper-c-pitch-mru-high-grade", ["duration_s=1"]))
+    emu = RigEmulator(setup, f"udpin:127.0.0.1:{port}", log=lambda line: None)
+    client = dialect.connect(f"udpout:127.0.0.1:{port}", source_system=ids.ADAPTER_SYSID,
+                             source_component=ids.ADAPTER_COMPID, link_id=ids.ADAPTER_LINK_ID)
+    try:
+        client.mav.heartbeat_send(18, 8, 0, 0, 0)
+        deadline = time.monotonic() + 5.0
+        while not emu.conn.clients and time.monotonic() < deadline:  # the rig answers whom it has heard
+            emu.conn.recv_match(blocking=True, timeout=0.05)
+        state = plant_model.initial_state(setup.plant_packed, setup.initial_q)
+        meas = sense_period(setup, emu.noise, 0.25, state, (0.0,) * 3, True, 0.01, 0.0, (1.0,) * 6,
+                            deck_truth=DeckTruth(0.002, 0.01, 0.003, 0.01, 0.02, 0.004))
+        truth = plant_model.truth(setup.plant_packed, state, 0.01)
+        emu.send_sample(0.25, meas, PlatformSetpoint(), 50, truth, (0.0,) * 3, True)
+        got = client.recv_match(type="RIG_MRU", blocking=True, timeout=5.0)
+        assert got is not None and got.time_usec == 250000 and mru_of(got, 250000) == meas.mru
+        assert all(math.isfinite(v) for v in meas.mru)
+    finally:
+        client.close()
+        emu.close()
