@@ -174,3 +174,15 @@ def test_a_recording_gives_review_the_deck_the_controller_took_from_the_mru(tmp_
     series, *_ = load_session(tmp_path / "mru.mcap")
     _, played = sim_compiled.run(build(loaded))
     assert series.deck_measured is not None and np.array_equal(series.deck_measured, played.deck_measured)
+
+
+def test_a_measurement_without_the_mru_the_scenario_reads_is_refused_in_one_line():
+    from hil.plant import model as plant_model
+    from hil.sim.loop import MissingMruReading, controller_inputs, make_noise, sense_period
+
+    setup = build(load_scenario("paper-c-pitch-mru-high-grade", ["duration_s=1"]))
+    state = plant_model.initial_state(setup.plant_packed, setup.initial_q)
+    meas = sense_period(setup, make_noise(setup), 0.0, state, (0.0,) * 3, True, 0.0, 0.0, (1.0,) * 6)  # no truth
+    with pytest.raises(MissingMruReading, match="no MRU reading") as info:
+        controller_inputs(setup, 7, 0.035, meas, 0.0, 0.0)
+    assert "\n" not in str(info.value)

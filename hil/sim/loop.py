@@ -160,12 +160,19 @@ def measured_deck(geometry: pm.StewartGeometry, leg_lengths_m, commanded: pm.Pos
     return pose.x_m, pose.z_m, pose.pitch_rad
 
 
+class MissingMruReading(ValueError):
+    """The scenario reads the deck from an MRU and a measurement carries none."""
+
+
 def controller_inputs(setup: SessionSetup, k: int, t_s: float, meas: Measurement,
                       heave_rate_mps: float, heave_accel_mps2: float, feed: DeckFeed = LEVEL_FEED) -> cc.ControllerInputs:
     """What the controller gets from a measurement and the platform's state at t (heave, and the rest of the
     deck's in-plane motion in `feed`): pose from the leg feedback, rates as given; or pose and rates from the MRU
     (moved to the rotation centre, hil.plant.mru), accelerations as given."""
     if setup.mru is not None:
+        if meas.mru[1] != meas.mru[1]:  # NaN: a rig (or recording) without the MRU the scenario reads
+            raise MissingMruReading(f"measurement {k} (t = {t_s:.4f} s) carries no MRU reading, but the scenario reads "
+                                    "the deck from one (platform.motion_source = \"mru\"): the rig sends none")
         surge, heave, phi, surge_rate, heave_rate, phi_rate = deck_from_reading(meas.mru, setup.mru)
         return cc.ControllerInputs(t_s, k, meas.joint_angles_rad, meas.telescope_m, meas.gyro_radps,
                                    meas.specific_force_mps2, meas.piston_pressure_Pa, heave, heave_rate,
