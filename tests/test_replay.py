@@ -146,3 +146,17 @@ def test_controller_replay_applies_a_scenarios_timed_setpoint_events(tmp_path, c
     assert result.max_abs < 1e-12
     capsys.readouterr()
     assert cli.main(["replay", str(path), "--controller", "--quiet"]) == 0
+
+
+def test_controller_replay_of_a_pitching_surging_deck_matches_the_recorded_commands(tmp_path):
+    """On paper-c-pitch-surge the controller maps the held point through the deck's surge, pitch and their rates:
+    the replay feeds it the recorded platform/state's pose, rates and accelerations as services/controller.py does
+    (hil.sim.loop.deck_feed_of_message), so the re-run controller gives the recorded commands exactly."""
+    path = tmp_path / "pitch-surge.mcap"
+    simulate(load_scenario("paper-c-pitch-surge", ["duration_s=2.0", "platform.spec.ramp_s=1.0"]), path)
+    result = replay_controller(path)
+    assert result.compared == result.replayed == 400
+    assert result.max_abs == 0.0
+    pitch_rad = [m.orientation_rpy[1] for m in open_recording(path).stream("hil/local/platform/state").messages]
+    surge_m = [m.position[0] for m in open_recording(path).stream("hil/local/platform/state").messages]
+    assert max(map(abs, pitch_rad)) > 0.01 and max(map(abs, surge_m)) > 0.01  # the deck did pitch and surge

@@ -11,7 +11,8 @@ Controller regression (``replay_controller``): the scenario recorded in the ``hi
 metadata (with ``--set`` overrides) is rebuilt, and ``crane_controller.step`` is called, in this
 process and without Zenoh, on each recorded plant/measurement with the platform/state of the
 same period, through the same ``ControllerInputs`` the controller service builds
-(``hil.sim.loop.controller_inputs``). As in the service, a measurement that shows the adapter newly
+(``hil.sim.loop.controller_inputs``, with the deck's pose, rates and accelerations of that platform/state:
+``deck_feed_of_message``). As in the service, a measurement that shows the adapter newly
 ARMED resets the integrators first, and an accepted setpoint (its ``controller`` event) starts its
 move at the first measurement after the event. Each output's ``u`` is compared with the recorded
 controller/command of the same ``measurement_seq``; the report gives the largest difference per
@@ -225,7 +226,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
     from hil.messages.codec import measurement_of
     from hil.recording.session_file import METADATA_NAME
     from hil.scenario.events import apply_setpoint, setpoint_ticks
-    from hil.sim.loop import controller_inputs
+    from hil.sim.loop import controller_inputs, deck_feed_of_message
 
     path = Path(path)
     rec = _open(path)
@@ -280,7 +281,8 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
             if j < 0:
                 continue
             plat = platform_by_k[platform_ks[j]]
-        inputs = controller_inputs(setup, meas.header.seq, t, measurement_of(meas), plat.heave_rate, plat.heave_accel)
+        inputs = controller_inputs(setup, meas.header.seq, t, measurement_of(meas), plat.heave_rate, plat.heave_accel,
+                                   deck_feed_of_message(plat))
         state, out = cc.step(design, state, inputs)
         u_rec = recorded_u.get(int(meas.header.seq))
         if u_rec is not None:
