@@ -1,14 +1,17 @@
 """Recorder: `python -m services.recorder --out FILE.mcap ...`.
 
-Subscribes ``hil/<session>/**`` and writes every payload verbatim with McapRecorder: the
-same topics, schemas and ``hil.session`` metadata as `hil sim`'s McapSink, so load_session()
-and `hil metrics` read its files alike. It only listens: it never paces the loop. The queryable
+Subscribes ``hil/<session>/**`` and writes every payload verbatim (but for the viz stamps, below)
+with McapRecorder: the same topics, schemas and ``hil.session`` metadata as `hil sim`'s McapSink, so
+load_session() and `hil metrics` read its files alike. It only listens: it never paces the loop. The queryable
 ``hil/<session>/recorder/progress`` answers JSON {topic: [messages, last seq]} so a runner can
 wait until the last tick's messages are in the file.
 
 Times (docs/recording-sync.md): MCAP log_time = receive time on this recorder's clock;
 publish_time = header.publish_time_ns minus the sender's clock offset, so every stamp in the file
-is on this clock (the raw sender time stays in the header); sequence = header.seq. Each second
+is on this clock (the raw sender time stays in the header); sequence = header.seq. The viewers'
+viz/platform and viz/crane (no header of ours) are the one exception to "verbatim": their Foxglove
+timestamps are set to the log time, as the viz/crane_tf the recorder makes, so the 3-D scene plays in step
+with the plots (in lockstep a sender's session clock runs faster or slower than the recorder's). Each second
 the recorder ping-pongs every live service's clock queryable (`hil.transport.clock_sync`), keeps the
 min-round-trip offset of a window per sender run (header.boot), publishes it on
 ``recorder/clock_sync`` and raises a ``clock_alarm`` event when its uncertainty passes
@@ -34,7 +37,7 @@ from pathlib import Path
 
 from google.protobuf.message import DecodeError
 
-from hil.messages import EventKind
+from hil.messages import EventKind, codec
 from hil.messages.heave_hil_pb2 import (
     ClockDiagnostic,
     Header,
@@ -176,11 +179,12 @@ class Recorder:
                 return
             if key in self.headerless:
                 try:
-                    self.types[key].FromString(payload)  # a Foxglove schema: its bytes must parse
+                    msg = self.types[key].FromString(payload)  # a Foxglove schema: its bytes must parse
                 except Exception as exc:  # protobuf's DecodeError
                     self._reject(key, payload, r.receive_time_ns, f"not a {self.types[key].DESCRIPTOR.full_name}: {exc}")
                     return
-                self._write(key, payload, r.receive_time_ns, r.receive_time_ns, 0, 0)
+                # stamped with its log time, as viz/crane_tf: a lockstep sender's clock is not the file's
+                self._write(key, codec.viz_restamped(msg, r.receive_time_ns), r.receive_time_ns, r.receive_time_ns, 0, 0)
                 return
             try:
                 header = header_of(payload)
