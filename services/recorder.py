@@ -184,7 +184,8 @@ class Recorder:
                     self._reject(key, payload, r.receive_time_ns, f"not a {self.types[key].DESCRIPTOR.full_name}: {exc}")
                     return
                 # stamped with its log time, as viz/crane_tf: a lockstep sender's clock is not the file's
-                self._write(key, codec.viz_restamped(msg, r.receive_time_ns), r.receive_time_ns, r.receive_time_ns, 0, 0)
+                now = r.receive_time_ns
+                self._write(key, codec.viz_restamped(msg, now), now, now, 0, 0)
                 return
             try:
                 header = header_of(payload)
