@@ -37,7 +37,7 @@ from pathlib import Path
 
 from google.protobuf.message import DecodeError
 
-from hil.messages import EventKind, codec
+from hil.messages import EventKind, viz_restamped
 from hil.messages.heave_hil_pb2 import (
     ClockDiagnostic,
     Header,
@@ -185,7 +185,7 @@ class Recorder:
                     return
                 # stamped with its log time, as viz/crane_tf: a lockstep sender's clock is not the file's
                 now = r.receive_time_ns
-                self._write(key, codec.viz_restamped(msg, now), now, now, 0, 0)
+                self._write(key, viz_restamped(msg, now), now, now, 0, 0)
                 return
             try:
                 header = header_of(payload)

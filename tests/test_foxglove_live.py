@@ -26,7 +26,7 @@ CLIENT_DIR = Path(__file__).resolve().parent / "foxglove_client"
 SESSION = "local"
 # viz/log first: the run starts on the client's first subscription, and the armed event comes at once
 TOPICS = [f"hil/{SESSION}/{name}" for name in ("viz/log", "controller/command", "controller/status", "plant/state",
-                                               "plant/measurement", "viz/crane", "viz/crane_tf")]
+                                               "plant/measurement", "viz/crane", "viz/crane_tf", "viz/platform")]
 DURATION_S = 2.0
 TAP_SAMPLES = int(DURATION_S * 200) // 10  # 200 Hz streams, every 10th sample on their tap
 
@@ -135,6 +135,21 @@ def test_the_scene_and_the_events_arrive(served):
     armed = [e for e in events if e.kind == "armed"]
     assert armed, [e.kind for e in events]
     assert any(log["name"] == armed[0].source and log["message"].startswith("armed") for log in logs), logs
+
+
+def test_the_live_scene_is_stamped_with_the_log_time_it_is_sent_with(served):
+    """viz/platform and viz/crane reach the client stamped with the log time the bridge sends them with, the time
+    the client plays them at, as the recorder stamps them in the file (a lockstep session's clock is not the wall's)."""
+    received = served[0]["topics"]
+
+    def ns(ts: dict) -> int:
+        return int(ts.get("seconds", 0)) * 1_000_000_000 + int(ts.get("nanos", 0))
+
+    platform = received[f"hil/{SESSION}/viz/platform"]["messages"]
+    crane = received[f"hil/{SESSION}/viz/crane"]["messages"]
+    assert len(platform) >= TAP_SAMPLES // 2 and len(crane) >= TAP_SAMPLES // 2
+    assert all(ns(m["message"]["timestamp"]) == int(m["log_time_ns"]) for m in platform)
+    assert all(ns(m["message"]["entities"][0]["timestamp"]) == int(m["log_time_ns"]) for m in crane)
 
 
 def test_the_recording_carries_the_crane_urdf(served):

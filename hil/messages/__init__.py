@@ -183,6 +183,14 @@ def event_to_log(event: Event) -> Log:
     return log
 
 
+def viz_restamped(msg: FrameTransform | SceneUpdate, t_ns: int) -> bytes:
+    """A viewer's scene message (viz/platform's FrameTransform, viz/crane's SceneUpdate) with every timestamp set
+    to t_ns: the recorder and the live bridge stamp them with their log time, the clock Foxglove plays them on."""
+    for item in (msg,) if isinstance(msg, FrameTransform) else (*msg.entities, *msg.deletions):
+        item.timestamp.FromNanoseconds(t_ns)
+    return msg.SerializeToString()
+
+
 __all__ = [
     "SCHEMA_VERSION",
     "OUR_MESSAGE_TYPES",

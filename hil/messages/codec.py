@@ -195,17 +195,6 @@ def crane_scene(t_ns: int, q: tuple[float, ...], l1_m: float, l2_m: float, lc_m:
     return scene.SerializeToString()
 
 
-def viz_restamped(msg: FrameTransform | SceneUpdate, t_ns: int) -> bytes:
-    """A viewer message (viz/platform's FrameTransform, viz/crane's SceneUpdate) with every timestamp set to t_ns:
-    the recorder stamps them with their MCAP log time, the clock Foxglove plays a recording on."""
-    if isinstance(msg, FrameTransform):
-        _stamp(msg, t_ns)
-    else:
-        for item in (*msg.entities, *msg.deletions):
-            _stamp(item, t_ns)
-    return msg.SerializeToString()
-
-
 # -- wire -> the cores' values (what the plant adapter's backends take in) --------------------
 # What the plant and the controller need of a platform/state: (field, lengths it may have; 0 = absent).
 _PLATFORM_SHAPES = (("position", (0, 3)), ("orientation_rpy", (0, 3)), ("velocity", (0, 6)), ("acceleration", (0, 6)),

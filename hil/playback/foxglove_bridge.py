@@ -11,8 +11,9 @@ Zenoh, schemas the FileDescriptorSets the recorder writes into the MCAP):
   controller/command, controller/status) under their own keys, fed by their viz taps
   ``hil/<session>/@viz/...``: every ``keys.VIZ_DECIMATION``-th sample, as for the rerun viewer;
 * the 3-D scene ``viz/platform`` (foxglove.FrameTransform) and ``viz/crane`` (foxglove.SceneUpdate) as the
-  services publish them, and the crane's URDF (hil.review.urdf, of the scenario's true rig) served as the
-  asset ``package://heave_hil/crane.urdf`` with its link frames on ``viz/crane_tf`` (foxglove.FrameTransforms,
+  services publish them, stamped with the log time they are sent with (as the recorder stamps them: a lockstep
+  session's clock is not the wall's), and the crane's URDF (hil.review.urdf, of the scenario's true rig) served
+  as the asset ``package://heave_hil/crane.urdf`` with its link frames on ``viz/crane_tf`` (foxglove.FrameTransforms,
   one per plant/state tap sample: what robot_state_publisher would send; hil.review.urdf.CraneTransforms, as the
   recorder writes them into recordings; a replayed recording's own viz/crane_tf is not served twice);
 * the events verbatim, and as foxglove.Log on ``viz/log`` (Foxglove's Log panel);
@@ -52,6 +53,7 @@ DEFAULT_QUEUE = 8192  # samples per ring channel (as the rerun viewer)
 IDLE_POLL_S = 0.02
 BACKLOG = 1024  # messages per client before the SDK drops that client's oldest
 LOG_TOPIC = "viz/log"
+VIZ_SCENE = ("viz/platform", "viz/crane")  # the services' scene, restamped with the log time it is sent with
 
 
 
@@ -63,7 +65,8 @@ class BridgedChannel:
     schema_name: str
     schema_data: bytes  # FileDescriptorSet, the bytes of the MCAP's schema record
     zenoh_keys: tuple[str, ...]  # subscribed while a client subscribes to this channel
-    derive: str = ""  # "": the payload verbatim; "log": an Event as foxglove.Log; "crane_tf": the URDF's link frames
+    derive: str = ""  # "": the payload verbatim; "log": an Event as foxglove.Log; "crane_tf": the URDF's link frames;
+    # "stamp": the scene's Foxglove timestamps set to the log time
 
 
 def bridged_channels(session: str) -> list[BridgedChannel]:
@@ -85,7 +88,8 @@ def bridged_channels(session: str) -> list[BridgedChannel]:
         for owner in keys.SERVICES if spec.service == keys.EACH_SERVICE else (None,):
             topic = spec.key(session, owner)
             zenoh_key = keys.viz_tap_key(topic) if spec.name in tapped else topic  # taps: decimated at the source
-            out.append(BridgedChannel(topic, schema_name(cls), file_descriptor_set(cls), (zenoh_key,)))
+            out.append(BridgedChannel(topic, schema_name(cls), file_descriptor_set(cls), (zenoh_key,),
+                                      derive="stamp" if spec.name in VIZ_SCENE else ""))
     prefix = keys.session_prefix(session)
     out.append(BridgedChannel(f"{prefix}/{LOG_TOPIC}", schema_name(Log), file_descriptor_set(Log),
                               (keys.events_key(session),), derive="log"))
@@ -106,11 +110,17 @@ class Derivations:
         self.deck_angle_rad = 0.0  # phi = -pitch (docs/conventions.md), from the last platform/state
         self._platform_suffix = "/platform/state"
 
-    def payload(self, derive: str, zenoh_key: str, payload: bytes) -> bytes | None:
+    def payload(self, derive: str, zenoh_key: str, payload: bytes, log_time_ns: int = 0) -> bytes | None:
         if not derive:
             return payload
-        from hil.messages import Event, event_to_log
+        from hil.messages import Event, event_to_log, viz_restamped
 
+        if derive == "stamp":
+            from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+            from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+            cls = FrameTransform if zenoh_key.endswith("/viz/platform") else SceneUpdate
+            return viz_restamped(cls.FromString(payload), log_time_ns)
         if derive == "log":
             return event_to_log(Event.FromString(payload)).SerializeToString()
         if derive == "crane_tf":
@@ -219,7 +229,7 @@ def run_bridge(session: str, endpoints, urdf: str, *, host: str = DEFAULT_HOST, 
                         payload, now_ns = sample.payload.to_bytes(), time.time_ns()
                         for c in feeds[zkey]:
                             try:
-                                data = derived.payload(c.derive, zkey, payload)
+                                data = derived.payload(c.derive, zkey, payload, now_ns)
                             except Exception:  # a torn or foreign sample: counted, never fatal
                                 stats.undecodable += 1
                                 continue
