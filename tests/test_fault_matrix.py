@@ -36,7 +36,7 @@ from test_realtime_support import (
     take_turn,
     unexplained_safe,
 )
-from test_services_lockstep import DATA_FIELDS, fields, run_hil
+from test_services_lockstep import DATA_FIELDS, fields, run_hil, same
 
 from hil.recording.reader import open_recording
 
@@ -165,7 +165,7 @@ def check_paused_equals_undisturbed(run: Run, rec, undisturbed: Path) -> str:
         for name in a:
             if name == "header.seq" or stream == "plant/measurement" and name == "arm_state":
                 continue
-            assert np.array_equal(a[name], sim[name]), f"{stream}.{name} differs from the undisturbed hil sim"
+            assert same(a[name], sim[name]), f"{stream}.{name} differs from the undisturbed hil sim"
     return f"paused {pause_s:.2f} s; {counts['plant/state']} plant states, equal to hil sim"
 
 

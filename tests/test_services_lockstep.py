@@ -119,7 +119,7 @@ def test_peer_links_give_the_same_numbers_as_hil_sim(tmp_path, link):
         for name in a:
             if name == "header.seq" or stream == "plant/measurement" and name == "arm_state":
                 continue
-            assert np.array_equal(a[name], sim[name]), f"{stream}.{name} differs from hil sim ({link} links)"
+            assert same(a[name], sim[name]), f"{stream}.{name} differs from hil sim ({link} links)"
 
 
 def _start_long_run(tmp_path, *extra: str) -> tuple[Runner, int]:
