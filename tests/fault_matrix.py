@@ -68,15 +68,18 @@ AGENT_ROWS = {mode: (
 ROWS: tuple[Row, ...] = (
     # --- real time -------------------------------------------------------------------------------------
     _row("router", RT, KILL,
-         "cut off from every command (its deadman's rule: SAFE after 3 periods); the runner stops it at once",
+         "the loop's own link is peer to peer and runs on, but the platform's states and the recording are gone: "
+         "the runner stops the session at once",
          "closed cleanly, ends at the router's death",
          "`FAILED: router exited with -9`, exit 1 within a second",
          "no: a new session"),
     _row("router", RT, STOP,
-         "SAFE by the deadman: stale_command 3-4 periods after the last command (plant's clock)",
+         "stays ARMED: measurement and command go peer to peer, not through the router; the platform's states "
+         "do, so the plant holds the last one for the pause (with `--loop-link router`: SAFE by the deadman, "
+         "stale_command 3-4 periods after the last command)",
          GAPLESS + " (the senders' caches fill the pause)",
-         "stale_command and safe_entered events; verdict `went SAFE`, exit 1",
-         "yes: `hil arm` once the router runs again"),
+         "info events: the hold begins, and ends (`held for N periods`); exit 0",
+         "not needed"),
     _row("recorder", RT, KILL,
          "an orderly end (recording.on_failure = \"stop\", the default): the platform ramps to neutral with the "
          "adapter ARMED, then DISARMED, never SAFE (\"continue\": runs on unrecorded)",

@@ -67,10 +67,6 @@ def undisturbed(tmp_path_factory) -> Path:
     return out
 
 
-def rearm(proc: Session) -> None:
-    rearm_with(lambda: proc.hil("arm"))
-
-
 def rearm_with(arm_once, timeout_s: float = 15.0) -> None:
     """The operator's `hil arm`, again while the router is still catching up (its clients reconnecting)."""
     deadline = time.monotonic() + timeout_s
@@ -179,24 +175,7 @@ def _row_outcome(row, run: Run, rec, undisturbed: Path | None) -> str:  # one br
         assert not rec.truncated
         counts = gapless(rec)
         return f"exit 1 {exit_s:.1f} s after the kill; file closed with {counts['plant/state']} plant states"
-    if row.id == "real-time-router-stop":
-        stale = [d for _t, src, k, d in ev if src == "plant" and k == "stale_command"]
-        assert stale, ev
-        age = float(re.search(r"is ([0-9.]+) s old", stale[0]).group(1))
-        assert 3 * DT < age <= 4 * DT + 1e-9, stale[0]
-        runs = [v for v, _a, _b in segments(list(rec.stream("hil/local/plant/state")["arm_state"]))]
-        assert runs[:4] == ["DISARMED", "ARMED", "SAFE", "ARMED"], runs
-        assert "hil run: went SAFE" in said, said
-        not_armed_is_still(rec.stream("hil/local/plant/state"))
-        counts = gapless(rec)
-        return f"SAFE {age * 1e3:.0f} ms after the last command; re-armed; {counts['plant/state']} plant states, none lost"
-    if row.id == "real-time-recorder-stop":
-        assert run.code == 0, said
-        counts = gapless(rec)
-        assert counts["plant/state"] == round(RT_DURATION_S / DT)
-        assert not unexplained_safe(rec), unexplained_safe(rec)  # a stall of the host explains a SAFE, no other
-        return f"all {counts['plant/state']} plant states; longest pause in log time {longest_pause_s(rec):.2f} s"
-    if row.id == "real-time-platform-stop":
+    if row.id in ("real-time-router-stop", "real-time-platform-stop"):  # the platform's states stop either way
         assert run.code == 0, said
         held = [d for _t, src, k, d in ev if src == "plant" and "held for" in d]
         assert held, ev
@@ -205,6 +184,12 @@ def _row_outcome(row, run: Run, rec, undisturbed: Path | None) -> str:  # one br
         assert not unexplained_safe(rec), unexplained_safe(rec)
         counts = gapless(rec)
         return f"held the last platform state {periods} periods; {counts['plant/state']} plant states, none lost"
+    if row.id == "real-time-recorder-stop":
+        assert run.code == 0, said
+        counts = gapless(rec)
+        assert counts["plant/state"] == round(RT_DURATION_S / DT)
+        assert not unexplained_safe(rec), unexplained_safe(rec)  # a stall of the host explains a SAFE, no other
+        return f"all {counts['plant/state']} plant states; longest pause in log time {longest_pause_s(rec):.2f} s"
     if row.id == "real-time-plant-stop":
         stalls = [d for _t, src, k, d in ev if src == "plant" and k == "deadline_missed" and "stalled" in d]
         assert stalls, ev
@@ -252,9 +237,6 @@ def test_fault(row, tmp_path, free_port, request):
     run = Run(row.mode, free_port(), tmp_path / "fault.mcap", RT_LONGER_S.get(row.id))
     try:
         run.fault(row.service, row.fault)
-        if row.id == "real-time-router-stop":  # the operator re-arms once the router runs again
-            run.proc.wait_line(r"^progress t=", 10)
-            rearm(run.proc)
         run.finish()
     finally:
         run.release()

@@ -47,9 +47,18 @@ def _recorded(path: Path) -> tuple[dict[str, bytes], dict[str, list[bytes]]]:
 
 
 def _as_dict(cls, payload: bytes) -> dict:
-    # the shape protobufjs' toObject gives (longs and enums as strings, every field present)
-    return MessageToDict(cls.FromString(payload), preserving_proto_field_name=True,
-                         always_print_fields_with_no_presence=True)
+    # the shape protobufjs' toObject gives (longs and enums as strings, every field present), through the
+    # client's JSON: a NaN (the MRU's reading of a session without one) arrives as null
+    return _nan_as_null(MessageToDict(cls.FromString(payload), preserving_proto_field_name=True,
+                                      always_print_fields_with_no_presence=True))
+
+
+def _nan_as_null(value):
+    if isinstance(value, dict):
+        return {k: _nan_as_null(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_as_null(v) for v in value]
+    return None if value == "NaN" else value
 
 
 @pytest.fixture(scope="module")

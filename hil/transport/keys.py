@@ -148,7 +148,7 @@ STREAMS: tuple[StreamSpec, ...] = (
                description="operator tool-point target (global frame), checked against the workspace; "
                            "starts a minimum-jerk move from the current reference"),
     StreamSpec("plant", "measurement", "heave_hil.PlantMeasurement", 200.0, True,
-               description="raw sensor readings (plant steps at 2 kHz internally)", viz_every=VIZ_DECIMATION),
+               description="raw sensor readings (plant steps at 2 kHz internally), and the deck's MRU (`mru`, NaN without one, `docs/mru.md`)", viz_every=VIZ_DECIMATION),
     StreamSpec("plant", "timing", "heave_hil.LoopTiming", 200.0, False,
                description="real-time only: per period, the answer to the last measurement (latency, deadline miss)"),
     StreamSpec("plant", "arm", "heave_hil.ArmRequest", None, False, kind="queryable",
