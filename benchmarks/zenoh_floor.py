@@ -166,15 +166,9 @@ def _qos(express: bool) -> dict:
 
 
 def place_self(cpu: int | None, priority: int | None) -> None:
-    """Pin this process to `cpu` with SCHED_FIFO `priority`, and size Zenoh's runtimes as a service so
-    placed has them (hil.session.scheduling); before Zenoh starts, so that its threads inherit it all."""
-    from hil.session.scheduling import zenoh_runtime
-
+    """Pin this process to `cpu` with SCHED_FIFO `priority`, before Zenoh starts, so that its threads inherit it."""
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
-        runtime = zenoh_runtime([cpu])
-        if runtime is not None:
-            os.environ.setdefault("ZENOH_RUNTIME", runtime)
     if priority is not None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
 
@@ -195,8 +189,7 @@ def loop_placement() -> dict[str, int] | None:
 
 def measure_loop_floor(n: int = 3000, payload_size: int = 150, *, runs: int = 3) -> dict | None:
     """The peer floor placed as the real-time loop is: the ping process where the plant adapter runs and
-    the echo where the controller runs, both SCHED_FIFO at the loop's priority with the loop's Zenoh
-    runtimes. Both are children of this process (whose own Zenoh may be started already). None where
+    the echo where the controller runs, both SCHED_FIFO at the loop's priority. Both are children of this process (whose own Zenoh may be started already). None where
     SCHED_FIFO is refused."""
     from hil.session.scheduling import RT_PRIORITY
 

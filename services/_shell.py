@@ -30,7 +30,7 @@ from hil.scenario.build import SessionSetup, build
 from hil.scenario.schema import EventSpec, load_scenario
 from hil.messages.throttle import EventThrottle
 from hil.session.heartbeat import preparing
-from hil.session.scheduling import AUTO_CPU, default_cpus, thread_priority, zenoh_runtime
+from hil.session.scheduling import AUTO_CPU, default_cpus, thread_priority
 from hil.session.lockstep import Timeouts
 from hil.transport import keys
 from hil.transport.config import add_common_flags, endpoints_from_args
@@ -424,10 +424,6 @@ def main_of(name: str, description: str, run, *, module: str | None = None, add_
         except ValueError as exc:
             print(f"{name}: {exc}", file=sys.stderr, flush=True)
             sys.exit(2)
-    if args.time_mode == "real-time" and args.cpu:
-        runtime = zenoh_runtime(resolve_cpus(name, args.cpu))
-        if runtime is not None:  # Zenoh reads it once, as it starts its runtimes; a value set by hand stands
-            os.environ.setdefault("ZENOH_RUNTIME", runtime)
     service = Service(name, args)
     service.open()
     try:

@@ -210,13 +210,6 @@ def test_the_loop_runs_above_what_feeds_it_and_the_recorder_below_both():
     assert thread_priority(RECORDER_PRIORITY, "health") == RECORDER_PRIORITY  # never raised
 
 
-def test_a_service_pinned_to_one_cpu_gets_one_zenoh_worker_per_runtime():
-    from hil.session.scheduling import PINNED_ZENOH_RUNTIME, zenoh_runtime
-
-    assert zenoh_runtime([1]) == PINNED_ZENOH_RUNTIME and zenoh_runtime([0, 1]) is None and zenoh_runtime([]) is None
-    assert "rx: (handover: app)" in PINNED_ZENOH_RUNTIME and "tx: (worker_threads: 1)" in PINNED_ZENOH_RUNTIME
-
-
 def test_real_time_links_the_loop_peer_to_peer_and_lockstep_keeps_the_router():
     from hil.session.processes import default_loop_link, peer_args
 

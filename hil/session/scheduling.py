@@ -18,14 +18,6 @@ RECORDER_PRIORITY = RT_PRIORITY - 10
 AUTO_CPU = "auto"  # --cpu auto: the service picks by default_cpus() from its own host's CPUs
 HOUSEKEEPING_THREADS = frozenset({"health"})  # Python thread names that never carry the loop's work
 
-# Zenoh's async runtimes (ZENOH_RUNTIME, RON) for a service pinned to one CPU: receiving, link management
-# and accepting handed over to the application runtime, one worker for it and one for sending. Its
-# default (two receive workers, two each for the rest) only adds threads waking each other on a CPU that
-# can run one at a time (500 Hz, 15 s, three pairs beside other work: command hop p50 106-122 against
-# 124-126 us; docs/realtime.md).
-PINNED_ZENOH_RUNTIME = ("(rx: (handover: app), net: (handover: app), acc: (handover: app), "
-                        "app: (worker_threads: 1), tx: (worker_threads: 1))")
-
 
 def default_priority(service: str) -> int:
     return {"recorder": RECORDER_PRIORITY, "platform": FEED_PRIORITY}.get(service, RT_PRIORITY)
@@ -35,11 +27,6 @@ def thread_priority(priority: int, python_name: str | None) -> int:
     """The SCHED_FIFO priority of one thread of a process running at `priority` (python_name: the thread's
     Python name, None for threads Python did not start: Zenoh's and the libraries')."""
     return min(priority, FEED_PRIORITY) if python_name in HOUSEKEEPING_THREADS else priority
-
-
-def zenoh_runtime(cpus: list[int]) -> str | None:
-    """ZENOH_RUNTIME for a service pinned to `cpus` (None: Zenoh's default)."""
-    return PINNED_ZENOH_RUNTIME if len(cpus) == 1 else None
 
 
 def default_cpus(service: str, allowed: set[int] | list[int]) -> list[int]:
