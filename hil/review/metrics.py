@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from hil.review.motion import motion_metrics, pose_ceiling_metrics
+from hil.review.motion import motion_metrics, pose_ceiling_metrics, ship_to_ship_metrics
 from hil.review.series import SessionSeries
 from hil.scenario.schema import Scenario
 
@@ -105,6 +105,9 @@ def compute(series: SessionSeries, scenario: Scenario, period_s: float) -> dict:
         if series.deck_measured is not None:  # the MRU's ceiling (hil.review.motion.pose_ceiling_metrics)
             out.update(pose_ceiling_metrics(series.tool_global_m[late], final_target, series.deck_pose[late],
                                             series.deck_measured[late], series.base_offset_m))
+        if series.target_m is not None:  # ship to ship: the tool follows the second vessel's point
+            out.update(ship_to_ship_metrics(t[late], series.tool_global_m[late], series.target_m[late], final_target,
+                                            series.deck_pose[late], series.base_offset_m))
         out["C_q4_rms_deg"] = _rms(q4_deg[late])
         out["C_q4_peak_deg"] = float(np.max(np.abs(q4_deg[late]))) if np.any(late) else None
     return out

@@ -104,3 +104,32 @@ def pose_ceiling_metrics(tool_global_m: np.ndarray, x_ref_w: np.ndarray, deck_po
         "C_mru_tool_error_vertical_rms_mm": 1000.0 * _rms(err[:, 1]),
         "C_mru_residual_over_ceiling": residual / err_rms if err_rms > 0.0 else None,  # the target: <= 1.5
     }
+
+
+def ship_to_ship_metrics(t_s: np.ndarray, tool_global_m: np.ndarray, target_m: np.ndarray, x_ref_w: np.ndarray,
+                         deck_pose: np.ndarray, base_offset_m: tuple[float, float]) -> dict:
+    """The S2S_* metrics of a tool point following a point on a second vessel, in the crane's plane.
+
+    The target in W is x_ref,W + target_m (the followed point's displacement from neutral). The relative motion
+    is the target's motion relative to a crane whose joints stay put on its own moving deck: target - (the tool
+    such a crane would carry, x_ref,W + D), so target_m - D; what the crane has to make. The relative error is
+    tool - target. Their ratio is the ship-to-ship residual (the target: <= 3 %)."""
+    target_w = np.broadcast_to(np.asarray(x_ref_w, dtype=float), target_m.shape) + target_m
+    relative = target_m - deck_deviation(x_ref_w, deck_pose, base_offset_m)
+    e = tool_global_m - target_w
+    m_rms, e_rms = _rms(np.linalg.norm(relative, axis=1)), _rms(np.linalg.norm(e, axis=1))
+    speed = np.linalg.norm(np.gradient(relative, t_s, axis=0), axis=1) if len(t_s) > 2 else np.zeros(len(t_s))
+    out: dict = {
+        "S2S_relative_motion_rms_mm": 1000.0 * m_rms,
+        "S2S_relative_error_rms_mm": 1000.0 * e_rms,
+        "S2S_error_over_motion": e_rms / m_rms if m_rms > 0.0 else None,  # the target: <= 0.03
+        "S2S_target_motion_rms_mm": 1000.0 * _rms(np.linalg.norm(target_m, axis=1)),
+        "S2S_relative_speed_rms_mps": _rms(speed),
+        "S2S_relative_speed_peak_mps": float(np.max(speed)) if len(speed) else float("nan"),
+    }
+    for axis, name in ((0, "horizontal"), (1, "vertical")):
+        m_axis, e_axis = _rms(relative[:, axis]), _rms(e[:, axis])
+        out[f"S2S_relative_motion_{name}_rms_mm"] = 1000.0 * m_axis
+        out[f"S2S_relative_error_{name}_rms_mm"] = 1000.0 * e_axis
+        out[f"S2S_error_over_motion_{name}"] = e_axis / m_axis if m_axis >= MIN_AXIS_DEVIATION_M else None
+    return out

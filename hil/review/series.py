@@ -34,6 +34,8 @@ class SessionSeries:
     base_offset_m: tuple[float, float]  # r0: joint 1 from the platform's rotation centre, deck axes (the rig's)
     # platform.motion_source = "mru": (n, 3) surge m, heave m, phi rad the controller took from the MRU; else None
     deck_measured: np.ndarray | None = None
+    # ship to ship ([target]): (n, 2) the followed point's displacement in W from the second platform's state; else None
+    target_m: np.ndarray | None = None
 
 
 # A collected row: t | q 4 | tool_global 2 | tool_local 2 | heave | x_ref 2 | lqr 3 | q4 estimate | u 3 | valve scale
@@ -50,6 +52,7 @@ class SeriesCollector:
         self._rows: list[tuple] = []  # one flat tuple per period: appending is cheaper than numpy row writes
         self._mru = mru  # the session's MRU: the deck the controller took from it is kept too
         self._deck_measured: list[tuple] = []
+        self._target_m: list[tuple] = []  # ship to ship: the followed point's displacement in W
 
     @property
     def n(self) -> int:
@@ -65,9 +68,13 @@ class SeriesCollector:
                            *p.platform.pose.as_tuple()))
         if self._mru is not None:
             self._deck_measured.append(deck_from_reading(p.measurement.mru, self._mru)[0:3])
+        if p.target_m is not None:
+            self._target_m.append(p.target_m)
 
     def series(self) -> SessionSeries:
         s = series_of_rows(np.array(self._rows, dtype=np.float64).reshape(-1, ROW_WIDTH), self.base_offset_m)
+        if self._target_m:
+            s = dataclasses.replace(s, target_m=np.array(self._target_m, dtype=np.float64).reshape(-1, 2))
         if self._mru is None:
             return s
         return dataclasses.replace(s, deck_measured=np.array(self._deck_measured, dtype=np.float64).reshape(-1, 3))
@@ -118,8 +125,32 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
         deck_pose=_deck_pose(rec, keys.topic(session, "platform/state"), t, np.asarray(ps["heave"][:n])),
         base_offset_m=_base_offset_m(config),
         deck_measured=_deck_measured(rec, keys.topic(session, "plant/measurement"), scenario, config, n),
+        target_m=_target_m(rec, keys.topic(session, "target/state"), scenario, t),
     )
     return series, scenario, config, rec
+
+
+def _target_m(rec, topic: str, scenario: Scenario, t: np.ndarray) -> np.ndarray | None:
+    """Ship to ship: the followed point's displacement in W at the plant's instants, from the recorded target/state
+    (None without a [target] or its stream). A sample per tick in lockstep and hil sim; in real time the newest at
+    or before each instant."""
+    from crane_controller.target_follow import point_motion
+
+    if scenario.target is None or topic not in rec.topics:
+        return None
+    st = rec.stream(topic)
+    if not len(st):
+        return None
+    tt, position, rpy = np.asarray(st["header.t"]), np.asarray(st["position"]), np.asarray(st["orientation_rpy"])
+    if position.ndim != 2 or position.shape[1:] != (3,) or rpy.shape != position.shape:
+        return None
+    order = np.argsort(tt, kind="stable")
+    tt, position, rpy = tt[order], position[order], rpy[order]
+    idx = np.clip(np.searchsorted(tt, t + 1e-9, side="right") - 1, 0, len(tt) - 1)
+    point = (float(scenario.target.point_m[0]), float(scenario.target.point_m[1]))
+    rows = [point_motion(point, position[i, 0], position[i, 2], rpy[i, 1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[0]
+            for i in idx.tolist()]
+    return np.array(rows, dtype=np.float64).reshape(-1, 2)
 
 
 def _deck_measured(rec, topic: str, scenario: Scenario, config: dict, n: int) -> np.ndarray | None:

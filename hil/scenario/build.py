@@ -16,6 +16,7 @@ from crane_controller import (
     workspace,
 )
 from crane_controller.actuator import JointPidGains
+from crane_controller.target_follow import FollowParams
 from crane_controller.estimator import EstimatorGains
 from crane_controller.model import (
     CraneGeometry,
@@ -40,6 +41,17 @@ PLATFORM_ENVELOPE = {"EM1500": pm.EM1500_ENVELOPE, "EM8000": pm.EM8000_ENVELOPE}
 
 
 @dataclass(frozen=True)
+class TargetSetup:
+    """Ship to ship: the second platform's motion and the point on its deck the tool follows ([target])."""
+
+    profile: pm.HeaveProfile
+    geometry: pm.StewartGeometry
+    point_m: tuple[float, float]  # on the second deck: x, z from its rotation centre
+    follow: FollowParams
+    name: str  # the profile's name, as platform/state's `profile` carries it
+
+
+@dataclass(frozen=True)
 class SessionSetup:
     loaded: LoadedScenario
     rig: Rig
@@ -52,6 +64,7 @@ class SessionSetup:
     initial_q: tuple[float, float, float, float]
     schedule: MotionSchedule | None = None  # the base profile and the scenario's inject/stop events
     mru: MruParams | None = None  # platform.motion_source = "mru": the preset at the rig's scale
+    target: TargetSetup | None = None  # ship to ship: the second platform, its followed point (target/state)
 
     @property
     def envelope(self) -> pm.Envelope:
@@ -204,11 +217,34 @@ def build(loaded: LoadedScenario) -> SessionSetup:
     if t.kind == "line":
         inverse_kinematics(rig, t.end_m, sc.plant.initial_q3_m, loaded.source)  # the end must be reachable too
     ctrl = controller_params(sc, rig)
-    return SessionSetup(mru=mru_params(loaded, rig),
+    return SessionSetup(mru=mru_params(loaded, rig), target=target_setup(loaded, rig),
         loaded=loaded, rig=rig, plant=plant, plant_packed=plant.packed(), controller=ctrl,
         platform_geometry=geometry, profile=profile, move=plan_move(ctrl, move),
         initial_q=(q[0], q[1], q[2], math.radians(sc.plant.initial_q4_deg)), schedule=schedule,
     )
+
+
+def target_setup(loaded: LoadedScenario, rig: Rig) -> TargetSetup | None:
+    """The scenario's second platform ([target]), its motion checked against that platform's envelope over the
+    whole session before anything moves (None: no ship to ship)."""
+    sc = loaded.scenario
+    t = sc.target
+    if t is None:
+        return None
+    if t.spec is None:
+        raise ConfigError(loaded.source, "target.spec", "ship to ship needs a [target.spec] table: the second "
+                          "platform's motion (kind = \"pm\" | \"jonswap\" | \"sine\" | ..., as [platform.spec])")
+    try:
+        profile = build_profile(t.spec, base_dir=Path(loaded.source).resolve().parent, mcap_loader=load_mcap_record)
+    except (pm.ProfileError, ValueError) as exc:
+        raise ConfigError(loaded.source, "target.spec", str(exc)) from None
+    geometry = PLATFORM_GEOMETRY[t.geometry]
+    violation = check_motion(PLATFORM_ENVELOPE[t.geometry], geometry, profile, rate_hz=rig.timing.control_rate_hz,
+                             end_s=sc.duration_s)
+    if violation is not None:
+        raise ConfigError(loaded.source, "target.spec", f"beyond the {t.geometry} envelope: {violation.describe()}")
+    return TargetSetup(profile, geometry, (float(t.point_m[0]), float(t.point_m[1])),
+                       FollowParams(t.stale_after_s, t.stale_hold_s, t.resume_s), spec_name(t.spec))
 
 
 def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:

@@ -52,6 +52,19 @@ class PlatformSpec:
 
 
 @dataclass(frozen=True)
+class TargetSpec:
+    """Ship to ship: a second platform (its own generator service) moves a point on a second vessel, and the tool
+    point follows it in W (crane_controller.target_follow, docs/ship-to-ship.md)."""
+
+    geometry: Literal["EM1500", "EM8000"] = "EM1500"
+    spec: ProfileSpec | None = None  # the second platform's motion: any kind of platform_motion.profile_spec
+    point_m: Vec2 = (0.0, 0.25)  # the followed point on the second deck: its x, z from that platform's rotation centre
+    stale_after_s: float = field(default=0.015, metadata={"min": 0.0, "max": 1.0})  # a target sample older is stale
+    stale_hold_s: float = field(default=0.5, metadata={"min": 0.0, "max": 10.0})  # then hold it this long, then end
+    resume_s: float = field(default=1.0, metadata={"min": 0.0, "max": 10.0})  # fresh again within the hold: blend
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     valve_flow_scale: float = field(default=1.1, metadata={"min": 0.1, "max": 10.0})  # true Q_N / nominal
     payload_mass_scale: float = field(default=1.1, metadata={"min": 0.1, "max": 10.0})  # true m_C / nominal
@@ -121,9 +134,10 @@ class SessionSpec:
 EVENT_KINDS = ("inject", "stop", "setpoint", "stream_fault", "sensor_fault", "kill")
 # Faults on the controller <-> plant link only: platform/state drives the simulated plant's physics,
 # so delaying it would move the simulated platform rather than delay a message.
-FAULT_STREAMS = ("plant/measurement", "controller/command")
+# target/state only feeds the controller's reference (ship to ship), so it may be faulted too.
+FAULT_STREAMS = ("plant/measurement", "controller/command", "target/state")
 SENSOR_MODES = ("bias", "noise", "stuck")
-KILLABLE = ("controller", "platform")  # the adapter is the last line before the valves; the recorder is the evidence
+KILLABLE = ("controller", "platform", "target")  # the adapter is the last line before the valves; the recorder is the evidence
 _EVENT_COMMON = frozenset(("at_s", "kind"))
 EVENT_KEYS: dict[str, frozenset[str]] = {
     "inject": _EVENT_COMMON | {"profile", "spec", "fade_s"},
@@ -222,6 +236,7 @@ class Scenario:
     recording: RecordingSpec = RecordingSpec()
     session: SessionSpec = SessionSpec()
     events: tuple[EventSpec, ...] = ()  # [[events]]: timed injections, setpoints and faults
+    target: TargetSpec | None = None  # [target]: ship to ship, the tool follows a point on a second vessel
 
 
 # What a scenario's [plant.rig] may make the true rig differ in from the controller's nominal one: the

@@ -13,6 +13,7 @@ caller runs hil.sim.loop.run.
 """
 from __future__ import annotations
 
+import dataclasses
 import gc
 import hashlib
 import math
@@ -26,6 +27,7 @@ import crane_controller as cc
 import platform_motion as pm
 from crane_controller import controller
 from crane_controller.controller import ControllerOutput
+from crane_controller.target_follow import TRACK_START, follow
 from crane_controller.trajectory import ToolReference
 from hil.plant import dynamics as dyn
 from hil.plant import model as plant_model
@@ -45,6 +47,7 @@ from hil.sim.loop import (
     measured_deck,
     transport_delay_steps,
 )
+from hil.sim.target import target_sample
 
 CHUNK_PERIODS = 2000  # periods per compiled call: bounds the precomputed arrays, lets progress see the session
 
@@ -79,6 +82,7 @@ class OpenLoop:
         self.noise = make_noise(setup)  # its streams continue from chunk to chunk
         self.setpoints = setpoint_ticks(setup.loaded, setup.control_dt_s)
         self.ctrl = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)  # carries the move only
+        self.track = TRACK_START  # ship to ship: the target's track carries over from chunk to chunk
 
     def chunk(self, k0: int, k1: int) -> None:
         """Periods k0 .. k1 - 1 (the platform also at k1: the plant's step ends there)."""
@@ -86,6 +90,8 @@ class OpenLoop:
         # The platform at t = 0, then at t_{k-1} + dt, as hil.sim.loop.run computes them (not k dt).
         self.times = [0.0 if k == 0 else (k - 1) * dt_c + dt_c for k in range(k0, k1 + 1)]
         self.platform = plat = pm.platform_states(setup.profile, setup.platform_geometry, self.times)
+        tg = setup.target  # ship to ship: the second platform at the same instants
+        self.target = pm.platform_states(tg.profile, tg.geometry, self.times) if tg is not None else None
         tilt = plant_model.deck_motion(plat.roll_rad, plat.pitch_rad, plat.pitch_rate_radps, plat.pitch_accel_radps2,
                                        plat.surge_m, plat.surge_accel_mps2)
         self.base = plant_model.base_vectors(plat.heave_accel_mps2, tilt)
@@ -128,16 +134,22 @@ class OpenLoop:
         """The move's reference and planned lean over periods k0 .. k1 - 1."""
         dt_c, n = self.setup.control_dt_s, k1 - k0
         # The move's reference and planned lean, each setpoint applied on its tick as run() does.
-        rows = []
+        rows, target_rows = [], []
+        target = self.setup.target
         for k in range(k0, k1):
             t = k * dt_c
             if k in self.setpoints:
                 sp = self.setpoints[k]
                 self.ctrl, _move = apply_setpoint(self.ctrl, t, sp.target_m, sp.move_duration_s)
             move = self.ctrl.move
-            ref = move.at(t)
-            rows.append((*ref.position_m, *ref.velocity_mps, *ref.accel_mps2, *move.lean(t)))
+            ref, lean = move.at(t), move.lean(t)
+            if target is not None:  # the reference follows the target point, as hil.sim.loop.run does
+                sample = target_sample(target.point_m, t, self.target.state(k - k0))
+                self.track, ref, _event = follow(target.follow, self.track, t, sample, ref)
+                target_rows.append(sample.position_m)
+            rows.append((*ref.position_m, *ref.velocity_mps, *ref.accel_mps2, *lean))
         self.reference = np.array(rows).reshape(n, 8)  # position 2 | velocity 2 | accel 2 | lean angle, rate
+        self.target_m = np.array(target_rows).reshape(n, 2) if target is not None else None
 
 
 # numba's cache sees only this file's changes; what the loop compiles in from other files goes into its key
@@ -232,7 +244,10 @@ def _emit(sink: Sink, k0: int, open_loop: OpenLoop, records: np.ndarray) -> None
         out = ControllerOutput(u, k, (v[R_X_REF], v[R_X_REF + 1]), (v[R_XD_REF], v[R_XD_REF + 1]),
                                (v[R_QD_REF], v[R_QD_REF + 1], v[R_QD_REF + 2]), v[R_LQR], v[R_LQR + 1], v[R_LQR + 2],
                                v[R_Q4E], v[R_Q4E + 1], (v[R_TOOL], v[R_TOOL + 1]), v[R_SCALE])
-        sink.period(Period(k, v[R_T], plat, meas, out, plant_model.truth_of_vector(v[R_TRUTH:]), u, "ARMED", True))
+        tgt = open_loop.target.state(i) if open_loop.target is not None else None
+        tm = tuple(open_loop.target_m[i].tolist()) if tgt is not None else None
+        sink.period(Period(k, v[R_T], plat, meas, out, plant_model.truth_of_vector(v[R_TRUTH:]), u, "ARMED", True, (),
+                           tgt, tm))
 
 
 def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[SimResult, SessionSeries] | None:
@@ -249,6 +264,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
     records = np.empty((n, RECORD_WIDTH))
     deck_pose = np.empty((n, 6))
     deck_measured = np.empty((n, 3))  # what the controller took as the deck's (surge, heave, phi)
+    target_m = np.empty((n, 2)) if setup.target is not None else None  # ship to ship: the followed point in W
     spec = setup.rig.sensors
     counts_per_rad = spec.encoder_counts_per_rev / (2.0 * math.pi)
     open_loop = OpenLoop(setup)
@@ -269,6 +285,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
         ol = open_loop
         deck_pose[k0:k1] = ol.pose
         deck_measured[k0:k1] = ol.deck_measured
+        if target_m is not None:
+            target_m[k0:k1] = ol.target_m
         ctrl, failed = _periods(
             k0, x, u, ctrl, design, params, setup.plant_dt_s, setup.rig.timing.substeps, dt_c, ol.base, ol.heave_m,
             ol.deck_angle_rad, ol.surge_m, ol.rates, ol.deck_measured, ol.reference, ol.draws,
@@ -289,5 +307,5 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
     timings.wall_s = perf() - wall0
     timings.simulated_s = n * dt_c
     r0 = setup.plant.rig.geometry.base_offset_m  # the plant's truth (its rig may be patched apart)
-    return SimResult(n, timings), series_of(records, deck_pose, (float(r0[0]), float(r0[1])),
-                                            deck_measured if setup.mru is not None else None)
+    series = series_of(records, deck_pose, (float(r0[0]), float(r0[1])), deck_measured if setup.mru is not None else None)
+    return SimResult(n, timings), series if target_m is None else dataclasses.replace(series, target_m=target_m)

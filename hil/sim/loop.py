@@ -17,7 +17,8 @@ import numpy as np
 
 import crane_controller as cc
 import platform_motion as pm
-from crane_controller.controller import ControllerOutput
+from crane_controller.controller import ControllerOutput, step_on
+from crane_controller.target_follow import TRACK_START, follow
 from hil.config import ConfigError
 from hil.plant import model as plant_model
 from hil.plant.faults import SensorFaults, sensor_fault_events
@@ -27,6 +28,7 @@ from hil.plant.sensors import Measurement, SensorNoise, sense
 from hil.scenario.build import SessionSetup
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
 from hil.sim.leg_feedback import pose_from_leg_lengths
+from hil.sim.target import target_sample
 
 
 class Period(NamedTuple):
@@ -42,6 +44,8 @@ class Period(NamedTuple):
     arm_state: str
     load_holding_open: bool
     events: tuple = ()  # FaultEvents of this period's sensing (a planned sensor fault began or ended)
+    target: pm.PlatformState | None = None  # ship to ship: the second platform's state at t (target/state)
+    target_m: tuple[float, float] | None = None  # ... and the followed point's displacement in W
 
 
 class Sink(Protocol):
@@ -243,6 +247,9 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
     wall0 = perf()
     plat = pm.platform_state_at(setup.profile, geometry, 0.0)
     tilt = platform_deck(plat)
+    target = setup.target  # ship to ship: the second platform, at the platform's instants
+    track = TRACK_START
+    tgt = pm.platform_state_at(target.profile, target.geometry, 0.0) if target is not None else None
     for k in range(n_periods):
         t = k * dt_c
         plat_next = pm.platform_state_at(setup.profile, geometry, t + dt_c)
@@ -254,14 +261,20 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
         inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2, deck_feed(plat))
         if k in setpoints:  # a scenario's setpoint: the same tick as the controller service
             ctrl, _move = apply_setpoint(ctrl, t, setpoints[k].target_m, setpoints[k].move_duration_s)
-        ctrl, out = cc.step(design, ctrl, inputs)
+        move = ctrl.move
+        ref, lean, target_m = move.at(t), move.lean(t), None
+        if target is not None:  # the reference follows the target point (crane_controller.target_follow)
+            sample = target_sample(target.point_m, t, tgt)
+            track, ref, _event = follow(target.follow, track, t, sample, ref)
+            target_m = sample.position_m
+        ctrl, out = step_on(design, ctrl, inputs, ref, lean)
         t2 = perf()
         truth = plant_model.truth(params, state, plat.heave_m, tilt.angle_rad, tilt.surge_m)
         previous_u = u_applied
         u_applied = out.u
         if sink is not None:
             sink.period(Period(k, t, plat, meas, out, truth, u_applied, "ARMED", True,
-                               tuple(sensor_fault_events(noise.faults, t))))
+                               tuple(sensor_fault_events(noise.faults, t)), tgt, target_m))
         t3 = perf()
         state = advance_plant(setup, state, previous_u, u_applied, True, plat.heave_accel_mps2,
                               plat_next.heave_accel_mps2, delay_steps, tilt, tilt_next)
@@ -271,6 +284,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
         timings.recording_s += t3 - t2
         timings.plant_s += t4 - t3
         plat, tilt = plat_next, tilt_next
+        if target is not None:
+            tgt = pm.platform_state_at(target.profile, target.geometry, t + dt_c)
         if progress is not None and k % 200 == 0:
             progress(t)
     timings.wall_s = perf() - wall0
