@@ -8,6 +8,11 @@ arm "flag"). Lockstep: answers in the Zenoh callback that completes measurement 
 (no hand-off to the main thread, which only supervises the timeouts); real-time: uses the latest
 platform state, and the main thread rehearses the answer path just before each measurement is due
 (`Controller.rehearse`: the caches warm when it comes, docs/realtime.md).
+
+Ship to ship ([target]): target/state k joins the tick too while the target's generator is alive (lockstep;
+real time: the state of the period, else the newest), and the reference follows its point
+(crane_controller.target_follow: a stale target is held, then the move ends, each an event). A target whose
+liveliness is gone is waited for no more: its last state goes stale.
 """
 from __future__ import annotations
 
@@ -19,6 +24,8 @@ import time
 
 import crane_controller as cc
 from crane_controller import workspace
+from crane_controller.controller import step_on
+from crane_controller.target_follow import TRACK_START, follow
 from crane_controller.trajectory import MinimumJerkMove
 from hil.messages import codec
 from hil.messages.heave_hil_pb2 import (
@@ -40,11 +47,13 @@ from hil.session.lockstep import (
     wait_for_start,
 )
 from hil.sim.loop import controller_inputs, deck_feed_of_message
+from hil.sim.target import target_sample_of_message
+from hil.transport import keys
 from services._shell import SeqTracker, Service, main_of
 
 NAME = "controller"
 COMMAND_FIELD, STATUS_FIELD = codec.stream_field("controller/command"), codec.stream_field("controller/status")
-MEASUREMENT_STREAM, PLATFORM_STREAM = "plant/measurement", "platform/state"
+MEASUREMENT_STREAM, PLATFORM_STREAM, TARGET_STREAM = "plant/measurement", "platform/state", "target/state"
 log = logging.getLogger("services")
 
 
@@ -66,6 +75,9 @@ class Controller:
         self.heave_range = workspace.heave_range(s.profile, s.scenario.duration_s)
         self.last_receive_ns: int | None = None  # real-time: monotonic ns of the last measurement answered
         self.last_inputs: tuple | None = None  # (measurement, platform, payload) of that answer, for rehearse()
+        self.target = s.target  # ship to ship: the followed point and the stale rules, or None
+        self.track = TRACK_START
+        self.target_alive = s.target is not None  # lockstep: wait for target/state k only while its generator lives
 
     def on_setpoint(self, query) -> None:
         """`hil setpoint`: check the target against the workspace, then queue a minimum-jerk move."""
@@ -142,7 +154,8 @@ class Controller:
         codec.valve_command(hdr + COMMAND_FIELD, out)
         codec.controller_status(hdr + STATUS_FIELD, out, self.swing)
 
-    def answer(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None = None) -> None:
+    def answer(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None = None,
+               target: PlatformState | None = None) -> None:
         """Command k first (the adapter waits on it), then controller/status k."""
         if meas.arm_state == "ARMED" and self.last_arm != "ARMED":
             self.state = cc.reset_integrators(self.state)
@@ -157,7 +170,14 @@ class Controller:
                                    f"over {move.duration_s:.2f} s from t = {t:.3f} s")
         if self.pending_move is not None:
             self.take_setpoint(t)
-        self.state, out = cc.step(self.design, self.state, self.inputs_of(meas, plat, payload))
+        move = self.state.move
+        ref = move.at(t)
+        if self.target is not None:  # follow the second vessel's point (as hil.sim.loop.run does)
+            sample = target_sample_of_message(self.target.point_m, target) if target is not None else None
+            self.track, ref, event = follow(self.target.follow, self.track, t, sample, ref)
+            if event is not None:
+                self.svc.event(*event)
+        self.state, out = step_on(self.design, self.state, self.inputs_of(meas, plat, payload), ref, move.lean(t))
         hdr = self.svc.header_prefix(t, self.seq)
         self.cmd_pub.put(codec.valve_command(hdr + COMMAND_FIELD, out))
         self.status_pub.put(codec.controller_status(hdr + STATUS_FIELD, out, self.swing))
@@ -169,11 +189,12 @@ def run(svc: Service) -> None:
     box = Mailbox()
     svc.mailboxes.append(box)
     ctl = Controller(svc)
-    gaps = {"measurement": SeqTracker(), "platform": SeqTracker()}
+    gaps = {"measurement": SeqTracker(), "platform": SeqTracker(), "target": SeqTracker()}
     latest: dict[str, PlatformState] = {}
+    latest_target: dict = {}  # real time, ship to ship: target/state by period, and the newest under "target"
     join = lockstep_join(svc, ctl) if svc.time_mode == "lockstep" else None
     inputs = join if join is not None else box
-    answer_now = real_time_answer(svc, ctl, latest) if svc.time_mode == "real-time" else None
+    answer_now = real_time_answer(svc, ctl, latest, latest_target) if svc.time_mode == "real-time" else None
 
     def on_measurement(r) -> None:
         try:
@@ -201,6 +222,27 @@ def run(svc: Service) -> None:
             latest["platform"] = msg
             latest[int(round(msg.header.t / svc.period_s))] = msg
 
+    def on_target(r) -> None:
+        try:
+            msg = codec.platform_in(r.payload, TARGET_STREAM)
+            if len(msg.position) != 3 or len(msg.orientation_rpy) != 3 or len(msg.velocity) != 6 \
+                    or len(msg.acceleration) != 6:
+                raise codec.BadInput("a target/state needs its pose, velocity and acceleration (3, 3, 6, 6 values)")
+        except codec.BadInput as exc:  # the last good one stands, and goes stale (crane_controller.target_follow)
+            svc.refuse(TARGET_STREAM, str(exc))
+            return
+        svc.count("seq_gaps", gaps["target"].gaps(msg.header.boot, msg.header.seq))
+        if svc.time_mode == "lockstep":
+            inputs.put(("target", msg.header.seq), msg)
+        else:
+            latest_target["target"] = msg
+            latest_target[int(round(msg.header.t / svc.period_s))] = msg
+
+    def on_target_gone(_key: str) -> None:
+        ctl.target_alive = False  # its states stop: the ticks go on without them, and the last one goes stale
+        if join is not None:
+            join.refresh()
+
     def on_tick(r) -> None:
         try:
             tick = codec.message_in(r.payload, "lockstep/tick", Tick)
@@ -217,6 +259,10 @@ def run(svc: Service) -> None:
     # direct: the answer runs in the Zenoh thread that receives the measurement (no thread hand-off)
     node.subscribe(node.key("measurement", "plant"), on_measurement, direct=True)
     node.subscribe(node.key("state", "platform"), on_platform, direct=True)
+    if ctl.target is not None:  # ship to ship
+        node.subscribe(node.key("state", "target"), on_target, direct=True)
+        node.liveliness_watch(keys.liveliness_key(svc.session, "target"), lambda _k: None, on_target_gone,
+                              history=False)
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     node.queryable(node.key("setpoint"), ctl.on_setpoint)
     ctl.warm_up()  # both modes: the first steps' one-off costs stay out of the session
@@ -231,13 +277,17 @@ def lockstep_join(svc: Service, ctl: Controller) -> TickJoin:
     """Tick k = measurement k + platform k, answered in the Zenoh callback that completes it."""
 
     def on_ready(k: int, items: list) -> None:
-        (meas, payload), plat = items
+        (meas, payload), plat, *target = items
         t0 = time.perf_counter()
         svc.now_s = meas.header.t
-        ctl.answer(meas, plat, payload)
+        ctl.answer(meas, plat, payload, target[0] if target else None)
         svc.record_loop(t0, time.perf_counter() - t0)
 
-    join = TickJoin(lambda k: [("measurement", k), ("platform", k)], on_ready)
+    def inputs_of(k: int) -> list:
+        # Ship to ship: target/state k too, while its generator lives (else ctl.track holds the last one).
+        return [("measurement", k), ("platform", k), *((("target", k),) if ctl.target_alive else ())]
+
+    join = TickJoin(inputs_of, on_ready)
     svc.mailboxes.append(join)
     return join
 
@@ -263,8 +313,9 @@ def lockstep(svc: Service, box: Mailbox, join: TickJoin) -> None:
                 return
             if meas_waited is not None and meas_waited >= timeouts.input_s:
                 join.close()
-                svc.event("lockstep_timeout", f"no platform/state seq {k} within {timeouts.input_s:.2f} s: "
-                                              "platform not answering")
+                who = "target" if ("target", k) in join.missing(k) and join.has(("platform", k)) else "platform"
+                svc.event("lockstep_timeout", f"no {who}/state seq {k} within {timeouts.input_s:.2f} s: "
+                                              f"{who} not answering")
                 return
         except Interrupted:
             join.close()
@@ -272,9 +323,9 @@ def lockstep(svc: Service, box: Mailbox, join: TickJoin) -> None:
     svc.stop.wait()
 
 
-def real_time_answer(svc: Service, ctl: Controller, latest: dict):
+def real_time_answer(svc: Service, ctl: Controller, latest: dict, latest_target: dict):
     """Real-time: answer each measurement in the callback that brings it, with the platform state of
-    its period (the platform sends each a period ahead, else the newest one)."""
+    its period (the platform sends each a period ahead, else the newest one), and so the target's."""
     lock = threading.Lock()
 
     def answer(meas: PlantMeasurement, payload: bytes | None = None) -> None:
@@ -287,10 +338,11 @@ def real_time_answer(svc: Service, ctl: Controller, latest: dict):
             received_ns = time.monotonic_ns()
             t0 = time.perf_counter()
             svc.now_s = meas.header.t
-            ctl.answer(meas, plat, payload)
+            ctl.answer(meas, plat, payload, latest_target.get(k) or latest_target.get("target"))
             exec_s = time.perf_counter() - t0
         svc.record_loop(t0, exec_s, svc.period_s)  # after the command: health never delays it
         prune_platforms(latest, k)
+        prune_platforms(latest_target, k)
         ctl.last_inputs, ctl.last_receive_ns = (meas, plat, payload), received_ns
 
     return answer

@@ -6,6 +6,9 @@ on the start tick, state k + PLATFORM_LEAD on plant/measurement k (ahead of the 
 hil.session.lockstep). Real-time: at the control rate on the wall clock from --t0-ns. With
 --platform-rig udp:HOST:PORT (real time only) each state also goes to the Stewart platform's
 controller over MAVLink and its reported pose comes back on platform/actual (hil.mavlink.platform_output).
+
+The same generator, run as `python -m services.target_generator`, is ship to ship's second platform: service
+`target`, stream `target/state`, the scenario's [target] motion (no inject, no viz, no hardware output).
 """
 from __future__ import annotations
 
@@ -32,7 +35,18 @@ from services._inject import Injections
 from services._shell import SeqTracker, Service, main_of, on_start
 
 NAME = "platform"
+TARGET = "target"  # the service name of ship to ship's second platform
 PHASE_PERIODS = 0.5  # real-time: state k+1 goes out at t_k + this many periods
+
+
+class FixedMotion:
+    """The target platform's motion: the scenario's [target] profile for the whole session (no inject)."""
+
+    def __init__(self, profile: pm.HeaveProfile, name: str):
+        self.profile, self.name = profile, name
+
+    def motion_for(self, _t_s: float):
+        return self.profile, self.name, False
 
 
 class Platform:
@@ -40,20 +54,28 @@ class Platform:
         self.svc = svc
         self.hardware = hardware  # services.platform_output.PlatformOutput, or None (no platform to drive)
         s = svc.setup
-        self.geometry = s.platform_geometry
-        self.injections = Injections(svc, s.schedule)  # the motion, extended by `hil inject` (services._inject)
-        self.pub = svc.node.publisher(svc.node.key("state"))
-        self.viz_pub = svc.node.publisher(svc.node.key("platform", "viz"))
+        self.is_target = svc.name == TARGET  # ship to ship's second platform (services.target_generator)
+        self.stream = f"{svc.name}/state"
+        if self.is_target:
+            self.geometry = s.target.geometry
+            self.injections = FixedMotion(s.target.profile, s.target.name)
+            # target/state only feeds the controller's reference: a scenario's stream faults may play on it
+            self.pub = svc.publisher_with_faults(svc.node.publisher(svc.node.key("state")), self.stream)
+        else:
+            self.geometry = s.platform_geometry
+            self.injections = Injections(svc, s.schedule)  # the motion, extended by `hil inject` (services._inject)
+            self.pub = svc.node.publisher(svc.node.key("state"))
+        self.viz_pub = None if self.is_target else svc.node.publisher(svc.node.key("platform", "viz"))
         self.epoch_ns = time.time_ns()
 
     def publish(self, k: int, t_s: float, eval_s: float | None = None) -> None:
         self.svc.die_if_due(t_s)  # a scenario's kill event for this service
         motion, name, fading = self.injections.motion_for(t_s)
         st = pm.platform_state_at(motion, self.geometry, t_s if eval_s is None else eval_s)
-        self.pub.put(codec.platform_state(self.svc.header(t_s, k, "platform/state"), st, name, fading))
+        self.pub.put(codec.platform_state(self.svc.header(t_s, k, self.stream), st, name, fading))
         if self.hardware is not None:
             self.hardware.send(st)
-        if k % keys.VIZ_DECIMATION == 0:
+        if self.viz_pub is not None and k % keys.VIZ_DECIMATION == 0:
             self.viz_pub.put(codec.platform_transform(self.epoch_ns + int(round(t_s * 1e9)), st.pose))
 
 
@@ -61,7 +83,7 @@ def run(svc: Service) -> None:
     node = svc.node
     box = Mailbox()
     svc.mailboxes.append(box)
-    hardware_flags = platform_output.flags_of(svc.args)
+    hardware_flags = platform_output.flags_of(svc.args) if svc.name != TARGET else None  # the target: Zenoh only
     hardware = platform_output.PlatformOutput(svc, hardware_flags) if hardware_flags is not None else None
     plat = Platform(svc, hardware)
     gaps = SeqTracker()
@@ -89,7 +111,8 @@ def run(svc: Service) -> None:
     if svc.time_mode == "lockstep":  # real-time runs on the clock: no measurement fan-out to us
         node.subscribe(node.key("measurement", "plant"), on_measurement, direct=True)  # state k+2 from Zenoh's thread
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
-    node.queryable(node.key("inject"), plat.injections.on_query)
+    if not plat.is_target:
+        node.queryable(node.key("inject"), plat.injections.on_query)
     if svc.time_mode == "real-time":
         node.subscribe(node.key("start", "runner"), lambda r: on_start(svc, r, lambda m: box.put("session_start", m)))
         if hardware is not None:

@@ -25,6 +25,7 @@ METADATA_NAME = "hil.session"
 PERIOD_STREAMS = ("platform/state", "plant/measurement", "plant/state", "controller/command", "controller/status",
                   "events", "viz/platform", "viz/crane")
 CRANE_TF = "viz/crane_tf"  # the URDF's link frames, written when the sink has the crane's URDF
+TARGET_STATE = "target/state"  # ship to ship: the second platform's state, written when the sink has a target
 
 
 def git_revision() -> str:
@@ -54,14 +55,16 @@ def session_metadata(config: dict, mode: str) -> dict[str, str]:
 
 
 _STREAM_FIELDS = {name: codec.stream_field(name) for name in ("platform/state", "plant/measurement", "plant/state",
-                                                                "controller/command", "controller/status")}
+                                                                "controller/command", "controller/status",
+                                                                TARGET_STATE)}
 
 class McapSink:
     """Writes every control period of an in-process session as the distributed services would (with ``crane``,
     a hil.review.urdf.CraneTransforms: the URDF attached and its link frames on viz/crane_tf, as the recorder)."""
 
     def __init__(self, path: Path | str, session: str, config: dict, swing_damping: str, geometry: tuple,
-                 mode: str = "sim", epoch_ns: int | None = None, offload: bool = True, crane=None):
+                 mode: str = "sim", epoch_ns: int | None = None, offload: bool = True, crane=None,
+                 target: bool = False):
         self.path = Path(path)
         self.session = session
         self.swing_damping = swing_damping
@@ -71,7 +74,8 @@ class McapSink:
         self.epoch_ns = time.time_ns() if epoch_ns is None else epoch_ns
         # In-process sessions hand the MCAP work to a child process (another core).
         self.recorder = RecorderProcess(self.path) if offload else McapRecorder(self.path, validate_payloads=False)
-        self.topics = {name: keys.topic(session, name) for name in PERIOD_STREAMS + ((CRANE_TF,) if crane else ())}
+        self.topics = {name: keys.topic(session, name)
+                       for name in PERIOD_STREAMS + ((CRANE_TF,) if crane else ()) + ((TARGET_STATE,) if target else ())}
         for name, tp in self.topics.items():
             self.recorder.add_channel(tp, keys.message_class(keys.by_name(name)))
         self.recorder.add_metadata(METADATA_NAME, session_metadata(config, mode))
@@ -91,6 +95,8 @@ class McapSink:
         w = self.recorder.write
         plat = p.platform
         w(tp["platform/state"], codec.platform_state(hdr + f["platform/state"], plat, "", False), t_ns, t_ns, p.k)
+        if p.target is not None and TARGET_STATE in tp:  # ship to ship: as the target's generator sends it
+            w(tp[TARGET_STATE], codec.platform_state(hdr + f[TARGET_STATE], p.target, "", False), t_ns, t_ns, p.k)
         w(tp["plant/measurement"], codec.plant_measurement(hdr + f["plant/measurement"], p.measurement, p.arm_state),
           t_ns, t_ns, p.k)
         w(tp["plant/state"], codec.plant_state(hdr + f["plant/state"], p.truth, p.u_applied,

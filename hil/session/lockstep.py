@@ -236,6 +236,15 @@ class TickJoin:
             self._signal = (reason, item)
             self._cond.notify_all()
 
+    def refresh(self) -> None:
+        """Run what is complete now: after `inputs_of` changed (an optional input's sender is gone)."""
+        with self._cond:
+            self._run_ready()
+
+    def has(self, key: Hashable) -> bool:
+        with self._cond:
+            return key in self._items
+
     def missing(self, k: int) -> list[Hashable]:
         with self._cond:
             return [key for key in self._inputs_of(k) if key not in self._items]

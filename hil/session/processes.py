@@ -41,8 +41,17 @@ SERVICES = {  # service name -> module
     "controller": "services.controller",
     "plant": "services.plant_adapter",
 }
+# Ship to ship ([target]): the second platform's generator, a service of its own.
+TARGET_SERVICE = ("target", "services.target_generator")
+
+
+def session_services(has_target: bool) -> dict[str, str]:
+    """The services of a session, name -> module: SERVICES, and the target's generator for ship to ship."""
+    return {**SERVICES, TARGET_SERVICE[0]: TARGET_SERVICE[1]} if has_target else dict(SERVICES)
+
+
 # Stopped in this order: the motion first, then the loop, the recorder last (it keeps the evidence).
-STOP_ORDER: tuple[str, ...] = ("platform", "controller", "plant", "recorder")
+STOP_ORDER: tuple[str, ...] = ("platform", "target", "controller", "plant", "recorder")
 READY_TIMEOUT_S = 30.0  # a service neither ready nor showing progress for this long has stalled
 # A clean stop of a loaded 2-core host can take seconds; a hang is still killed. 6 s was overrun twice
 # in CI in the all-peer lockstep layout (the recorder once, the plant once; not reproduced locally).

@@ -51,7 +51,6 @@ from hil.session.lockstep import PHASE_ABORTED, PHASE_DONE, PHASE_START
 from hil.session.processes import (
     LOOP_LINKS,
     READY_TIMEOUT_S,
-    SERVICES,
     STOP_TIMEOUT_S,
     Child,
     SessionFailed,
@@ -62,6 +61,7 @@ from hil.session.processes import (
     rt_args,
     rt_router,
     say_line,
+    session_services,
     spawn,
     start_emulator,
     stop_all,
@@ -159,8 +159,9 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                   "--scenario", scenario, "--tick-timeout-s", str(tick_timeout_s)]
         for item in overrides:
             common += ["--set", item]
-        peer_endpoints = {name: f"tcp/127.0.0.1:{free_loopback_port()}" for name in SERVICES} if loop_link != "router" else {}
-        order = list(SERVICES.items())
+        services = session_services(setup.target is not None)  # ship to ship: the target's generator too
+        peer_endpoints = {name: f"tcp/127.0.0.1:{free_loopback_port()}" for name in services} if loop_link != "router" else {}
+        order = list(services.items())
         if loop_link == "peer":  # the plant listens before the controller connects to it
             order.sort(key=lambda item: item[0] == "controller")
         started: list[str] = []
@@ -192,7 +193,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                         raise SessionFailed(failures.pop())
 
         running = False  # from the run's start, a recorder's exit is a recording failure (drive_run's policy)
-        wait_until_ready(inbox, set(SERVICES), ready, events, failures, check_children, say=say)
+        wait_until_ready(inbox, set(services), ready, events, failures, check_children, say=say)
         say("all services ready")
         if foxglove_proc is not None and foxglove.wait_s > 0:
             _wait_for_foxglove_client(foxglove_proc, foxglove.wait_s, say)
@@ -203,7 +204,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                                        tick_timeout_s=tick_timeout_s, run_timeout_s=run_timeout_s,
                                        failures=failures, events=events, check=check_children, say=say,
                                        expected_loss=lambda item: item == "recorder" or children[item].stopping,
-                                       clock_services=list(SERVICES), max_clock_offset_ns=max_clock_offset_ns,
+                                       clock_services=list(services), max_clock_offset_ns=max_clock_offset_ns,
                                        on_recording_failure=sc.recording.on_failure)
         say(f"finished: {ticks_done}/{n} ticks in {wall_s:.2f} s ({ticks_done / wall_s if wall_s else 0:.0f} ticks/s)")
         if not recording_failed(failures):  # else the file ended early: nothing more to wait for

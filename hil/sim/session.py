@@ -65,7 +65,8 @@ def simulate(loaded: LoadedScenario, out: Path | None, progress=None, compiled: 
         return SimOutcome(result, metrics_mod.compute(collector.series(), setup.scenario, period), None)
     out.parent.mkdir(parents=True, exist_ok=True)
     sink = McapSink(out, setup.scenario.recording.session, resolved_config(setup), setup.scenario.controller.swing_damping,
-                    crane_geometry(setup.plant.rig), crane=CraneTransforms(crane_urdf(setup.plant.rig)))
+                    crane_geometry(setup.plant.rig), crane=CraneTransforms(crane_urdf(setup.plant.rig)),
+                    target=setup.target is not None)
     try:
         sink.event(0.0, 0, "adapter", "armed", "hil sim arms the simulated plant at t = 0")
         for i, sw in enumerate(setup.schedule.switches if setup.schedule else ()):  # as the platform generator logs them

@@ -132,6 +132,9 @@ SERVICES: tuple[str, ...] = ("platform", "controller", "plant", "recorder")
 STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("platform", "state", "heave_hil.PlatformState", 200.0, True,
                description="pose, velocity, acceleration, leg lengths; heave, heave_rate, heave_accel", viz_every=VIZ_DECIMATION),
+    StreamSpec("target", "state", "heave_hil.PlatformState", 200.0, True,
+               description="ship to ship only ([target]): the second platform's pose, velocity, acceleration, "
+                           "from its own generator (services.target_generator); the controller follows a point of it"),
     StreamSpec("platform", "actual", "heave_hil.PlatformState", 200.0, False,
                description="with --platform-rig only: the pose the Stewart platform's controller reports over MAVLink "
                            "(no acceleration: NaN)"),
