@@ -21,6 +21,7 @@ from typing import NamedTuple
 from .trajectory import ToolReference
 
 FOLLOWING, HOLDING, ENDED = "following", "holding", "ended"
+STALE_SLACK_S = 1e-9  # session times are sums of periods: k dt - j dt may miss a multiple of dt by rounding
 
 
 class TargetSample(NamedTuple):
@@ -77,7 +78,7 @@ def follow(params: FollowParams, track: TargetTrack, t_s: float, sample: TargetS
     """The reference at t_s: `ref` (the move's, in W) plus the target's motion as `track` and the newest
     `sample` (None: none received yet, or none this tick) allow; the new track and an event, if any."""
     event = None
-    fresh = sample is not None and t_s - sample.t_s <= params.stale_after_s
+    fresh = sample is not None and t_s - sample.t_s <= params.stale_after_s + STALE_SLACK_S
     mode = track.mode
     if mode == ENDED:
         return track, _plus(ref, track.held_m), None

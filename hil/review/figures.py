@@ -3,6 +3,8 @@
 Fig. 8: q4 with and without swing damping, the compensation signal (lqr_velocity) on the right
 axis. Figs. 9-10: tool point x1, x2 in L (reference dashed, measured solid) with q4 below.
 Fig. 11: tracking under heave in W: heave, the tool's global vertical deviation, q4.
+Ship to ship: the target's motion relative to the crane (what it has to make) and the tool's error relative to
+the target, per axis in W's x-z plane (hil.review.motion.ship_to_ship_metrics).
 Several recordings of a kind are overlaid, labelled by scenario name.
 """
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np  # noqa: E402
 from hil.review.session import ReviewSession  # noqa: E402
 
 FIGURE_FILES = {"fig08": "fig08_swing_damping.png", "fig09_10": "fig09_10_line_tracking.png",
-                "fig11": "fig11_heave_tracking.png"}
+                "fig11": "fig11_heave_tracking.png", "ship_to_ship": "ship_to_ship_relative.png"}
 _DPI = 110
 # The paper's colours for one recording of each kind; more recordings take the cycle.
 _OFF_COLOR, _ON_COLOR, _CONTROL_COLOR = "tab:red", "tab:blue", "tab:green"
@@ -125,7 +127,34 @@ def fig11(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] |
     return _save(fig, path)
 
 
-_DRAW = {"fig08": fig08, "fig09_10": fig09_10, "fig11": fig11}
+def ship_to_ship(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] | None = None) -> Path:
+    from hil.review.motion import deck_deviation
+
+    names = names or legend_names(sessions)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    colors = _colors(sessions) if len(sessions) > 1 else [_ON_COLOR]
+    for s, color in zip(sessions, colors):
+        t, sr = s.series.t_s, s.series
+        hold = np.asarray(s.scenario.task.point_m, dtype=float)
+        relative = sr.target_m - deck_deviation(hold, sr.deck_pose, sr.base_offset_m)
+        error = sr.tool_global_m - (hold + sr.target_m)
+        for i, (axis, ls) in enumerate((("horizontal", "--"), ("vertical", "-"))):
+            axes[0].plot(t, 1e3 * relative[:, i], color=color, lw=1.0, ls=ls, label=f"{axis}, {names[id(s)]}")
+            axes[1].plot(t, 1e3 * error[:, i], color=color, lw=1.0, ls=ls, label=f"{axis}, {names[id(s)]}")
+        axes[2].plot(t, np.degrees(sr.q[:, 3]), color="black" if len(sessions) == 1 else color, lw=1.1,
+                     label=f"q4, {names[id(s)]}")
+    axes[0].set_ylabel("target relative to crane [mm]")
+    axes[1].set_ylabel("tool - target in W [mm]")
+    axes[2].set_ylabel("pendulum angle q4 [deg]")
+    axes[2].set_xlabel("session time [s]" + _mark_session(axes, sessions))
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_title("Ship to ship: relative motion and the tool's residual, global frame")
+    return _save(fig, path)
+
+
+_DRAW = {"fig08": fig08, "fig09_10": fig09_10, "fig11": fig11, "ship_to_ship": ship_to_ship}
 
 
 def write_figures(sessions: Sequence[ReviewSession], out_dir: Path) -> dict[str, Path]:
@@ -134,7 +163,8 @@ def write_figures(sessions: Sequence[ReviewSession], out_dir: Path) -> dict[str,
     out_dir.mkdir(parents=True, exist_ok=True)
     written = {}
     for kind, draw in _DRAW.items():
-        chosen = [s for s in sessions if kind in s.figure_kinds and len(s.series.t_s) > 1]
+        chosen = [s for s in sessions if kind in s.figure_kinds and len(s.series.t_s) > 1
+                  and (kind != "ship_to_ship" or s.series.target_m is not None)]
         if chosen:
             written[kind] = draw(chosen, out_dir / FIGURE_FILES[kind], legend_names(chosen))
     return written

@@ -105,11 +105,15 @@ def compute(series: SessionSeries, scenario: Scenario, period_s: float) -> dict:
         if series.deck_measured is not None:  # the MRU's ceiling (hil.review.motion.pose_ceiling_metrics)
             out.update(pose_ceiling_metrics(series.tool_global_m[late], final_target, series.deck_pose[late],
                                             series.deck_measured[late], series.base_offset_m))
-        if series.target_m is not None:  # ship to ship: the tool follows the second vessel's point
-            out.update(ship_to_ship_metrics(t[late], series.tool_global_m[late], series.target_m[late], final_target,
-                                            series.deck_pose[late], series.base_offset_m))
         out["C_q4_rms_deg"] = _rms(q4_deg[late])
         out["C_q4_peak_deg"] = float(np.max(np.abs(q4_deg[late]))) if np.any(late) else None
+    if series.target_m is not None and len(t) > 2:  # ship to ship: the tool follows the second vessel's point
+        # After the ramp-in as the C metrics; a session too short for that is judged whole (S2S_window_start_s says).
+        start = HEAVE_SKIP_S if np.any(t >= HEAVE_SKIP_S) and np.sum(t >= HEAVE_SKIP_S) > 2 else float(t[0])
+        w = t >= start
+        out["S2S_window_start_s"] = start
+        out.update(ship_to_ship_metrics(t[w], series.tool_global_m[w], series.target_m[w], final_target,
+                                        series.deck_pose[w], series.base_offset_m))
     return out
 
 

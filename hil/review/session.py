@@ -40,7 +40,7 @@ def pendulum_period_from_config(config: dict) -> float:
 
 def figure_kinds(scenario: Scenario) -> tuple[str, ...]:
     """Which of the paper's figures a scenario reproduces: hold without heave -> Fig. 8,
-    a line -> Figs. 9-10, any platform motion -> Fig. 11."""
+    a line -> Figs. 9-10, any platform motion -> Fig. 11; ship to ship ([target]) -> its relative motion figure."""
     kinds = []
     if scenario.task.kind == "hold" and scenario.platform.profile == "none":
         kinds.append("fig08")
@@ -48,6 +48,8 @@ def figure_kinds(scenario: Scenario) -> tuple[str, ...]:
         kinds.append("fig09_10")
     if scenario.platform.profile != "none":
         kinds.append("fig11")
+    if scenario.target is not None:
+        kinds.append("ship_to_ship")
     return tuple(kinds)
 
 
