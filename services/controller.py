@@ -77,6 +77,7 @@ class Controller:
         self.last_inputs: tuple | None = None  # (measurement, platform, payload) of that answer, for rehearse()
         self.target = s.target  # ship to ship: the followed point and the stale rules, or None
         self.track = TRACK_START
+        self.last_target: PlatformState | None = None  # the newest target/state answered with
         self.target_alive = s.target is not None  # lockstep: wait for target/state k only while its generator lives
 
     def on_setpoint(self, query) -> None:
@@ -173,6 +174,7 @@ class Controller:
         move = self.state.move
         ref = move.at(t)
         if self.target is not None:  # follow the second vessel's point (as hil.sim.loop.run does)
+            target = self.last_target = target if target is not None else self.last_target  # none: the last, aging
             sample = target_sample_of_message(self.target.point_m, target) if target is not None else None
             self.track, ref, event = follow(self.target.follow, self.track, t, sample, ref)
             if event is not None:
@@ -261,8 +263,7 @@ def run(svc: Service) -> None:
     node.subscribe(node.key("state", "platform"), on_platform, direct=True)
     if ctl.target is not None:  # ship to ship
         node.subscribe(node.key("state", "target"), on_target, direct=True)
-        node.liveliness_watch(keys.liveliness_key(svc.session, "target"), lambda _k: None, on_target_gone,
-                              history=False)
+        node.liveliness_watch(keys.liveliness_key(svc.session, "target"), lambda _k: None, on_target_gone)
     node.subscribe(node.key(TICK_STREAM[1], TICK_STREAM[0]), on_tick)
     node.queryable(node.key("setpoint"), ctl.on_setpoint)
     ctl.warm_up()  # both modes: the first steps' one-off costs stay out of the session

@@ -20,7 +20,8 @@ HOUSEKEEPING_THREADS = frozenset({"health"})  # Python thread names that never c
 
 
 def default_priority(service: str) -> int:
-    return {"recorder": RECORDER_PRIORITY, "platform": FEED_PRIORITY}.get(service, RT_PRIORITY)
+    # The target's generator (ship to ship) feeds the controller half a period ahead, as the platform's does.
+    return {"recorder": RECORDER_PRIORITY, "platform": FEED_PRIORITY, "target": FEED_PRIORITY}.get(service, RT_PRIORITY)
 
 
 def thread_priority(priority: int, python_name: str | None) -> int:

@@ -1,0 +1,252 @@
+"""Ship to ship: the tool point follows a point on a second platform (its own generator service, target/state).
+
+The pure follower (crane_controller.target_follow) analytically; `hil sim`'s compiled loop against the Python loop,
+and a lockstep `hil run` against `hil sim`, bit for bit; a stale target (a dropout of target/state, a killed target
+generator) held, then the move ended with events and no step; a target profile beyond its platform's envelope
+refused before anything moves; `hil review` of a short recording. Real processes on loopback; no sleeps.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hil_process import ROOT
+from test_services_lockstep import run_hil
+
+from crane_controller.target_follow import (
+    ENDED,
+    FOLLOWING,
+    HOLDING,
+    TRACK_START,
+    FollowParams,
+    TargetSample,
+    follow,
+    point_motion,
+)
+from crane_controller.trajectory import hold
+from hil.recording.reader import open_recording
+from hil.scenario.build import build
+from hil.scenario.schema import load_scenario
+
+SHORT = ["--set", "duration_s=3.0"]
+NOISELESS = ["--set", "plant.sensor_noise=false"]  # the reference put back into W through the true pose: exact
+PARAMS = FollowParams(stale_after_s=0.015, hold_s=0.5, resume_s=1.0)
+DT = 0.005
+
+
+def _pose(t: float) -> tuple[float, ...]:
+    """surge, heave, pitch and their rates and accelerations of a smooth test motion."""
+    w1, w2, w3 = 1.3, 2.1, 0.7
+    return (0.02 * math.sin(w1 * t), 0.05 * math.cos(w2 * t), 0.03 * math.sin(w3 * t + 0.4),
+            0.02 * w1 * math.cos(w1 * t), -0.05 * w2 * math.sin(w2 * t), 0.03 * w3 * math.cos(w3 * t + 0.4),
+            -0.02 * w1 * w1 * math.sin(w1 * t), -0.05 * w2 * w2 * math.cos(w2 * t),
+            -0.03 * w3 * w3 * math.sin(w3 * t + 0.4))
+
+
+def test_the_point_moves_as_the_rigid_transform_and_its_rates_are_its_derivatives():
+    point = (0.3, 0.25)
+    h = 1e-5
+    for t in (0.0, 0.37, 1.9):
+        x, z, pitch, *_ = _pose(t)
+        pos, vel, acc = point_motion(point, *_pose(t))
+        phi = -pitch  # the rigid transform of the point on the deck, in the crane's plane (docs/conventions.md)
+        expected = (x + math.cos(phi) * point[0] - math.sin(phi) * point[1] - point[0],
+                    z + math.sin(phi) * point[0] + math.cos(phi) * point[1] - point[1])
+        assert pos == pytest.approx(expected, abs=1e-15)
+        (p1, v1, _), (p0, v0, _) = point_motion(point, *_pose(t + h)), point_motion(point, *_pose(t - h))
+        assert vel == pytest.approx([(p1[i] - p0[i]) / (2 * h) for i in range(2)], abs=1e-8)
+        assert acc == pytest.approx([(v1[i] - v0[i]) / (2 * h) for i in range(2)], abs=1e-7)
+
+
+def _sample(t: float) -> TargetSample:
+    return TargetSample(t, (0.01 * math.sin(t), 0.02 * math.cos(t)), (0.01 * math.cos(t), -0.02 * math.sin(t)),
+                        (-0.01 * math.sin(t), -0.02 * math.cos(t)))
+
+
+def _play(samples_of, ticks: int):
+    """Run the follower over `ticks` periods, sample_of(k) the newest sample at tick k (None: none yet)."""
+    track, ref0 = TRACK_START, hold((1.2, 0.9)).at(0.0)
+    out, events, modes = [], [], []
+    for k in range(ticks):
+        t = k * DT
+        track, ref, event = follow(PARAMS, track, t, samples_of(k), ref0)
+        out.append(ref)
+        modes.append(track.mode)
+        if event is not None:
+            events.append((k, event[0]))
+    return out, events, modes
+
+
+def test_a_fresh_target_is_followed_with_its_velocity_and_acceleration_as_feed_forward():
+    out, events, modes = _play(lambda k: _sample(k * DT), 50)
+    assert not events and set(modes) == {FOLLOWING}
+    for k, ref in enumerate(out):
+        s = _sample(k * DT)
+        assert ref.position_m == (1.2 + s.position_m[0], 0.9 + s.position_m[1])
+        assert ref.velocity_mps == s.velocity_mps and ref.accel_mps2 == s.accel_mps2
+
+
+def test_a_stale_target_is_held_still_then_the_move_ends_for_good():
+    last_fresh = 100  # samples stop after tick 100: the newest stays the one of tick 100
+    out, events, modes = _play(lambda k: _sample(min(k, last_fresh) * DT), 400)
+    stale_tick = last_fresh + 4  # 0.015 s of age allowed: stale at 0.02 s
+    lost_tick = stale_tick + int(round(PARAMS.hold_s / DT))
+    assert events == [(stale_tick, "target_stale"), (lost_tick, "target_lost")]
+    assert modes[stale_tick - 1] == FOLLOWING and modes[stale_tick] == HOLDING and modes[lost_tick] == ENDED
+    held = out[stale_tick - 1].position_m
+    for ref in out[stale_tick:]:  # held in W: the last target, standing still, for ever after the end
+        assert ref.position_m == held and ref.velocity_mps == (0.0, 0.0) and ref.accel_mps2 == (0.0, 0.0)
+    # Fresh samples after the end change nothing: an ended move stays ended.
+    _, events_after, modes_after = _play(lambda k: _sample(min(k, last_fresh) * DT if k < lost_tick + 5 else k * DT),
+                                         lost_tick + 50)
+    assert modes_after[-1] == ENDED and [e for _, e in events_after] == ["target_stale", "target_lost"]
+
+
+def test_a_target_back_within_the_hold_is_blended_in_without_a_step():
+    gap = range(100, 160)  # 0.3 s without a fresh sample, shorter than the hold
+    out, events, modes = _play(lambda k: _sample((99 if k in gap else k) * DT), 500)
+    assert [e for _, e in events] == ["target_stale", "target_resumed"]
+    resume = next(k for k, e in events if e == "target_resumed")
+    steps = [max(abs(b.position_m[i] - a.position_m[i]) for i in range(2)) for a, b in zip(out, out[1:])]
+    s = _sample(resume * DT)
+    offset = max(abs(out[resume - 1].position_m[0] - 1.2 - s.position_m[0]),
+                 abs(out[resume - 1].position_m[1] - 0.9 - s.position_m[1]))
+    assert offset > 3e-3  # what a resume without the blend would jump by
+    assert max(steps) < 2.5e-4  # no jump anywhere: the target's own ~0.02 m/s over a period, plus the blend's
+    assert out[resume].position_m == pytest.approx(out[resume - 1].position_m, abs=1e-9)  # starts at the held point
+    k_end = resume + int(PARAMS.resume_s / DT) + 2
+    s = _sample(k_end * DT)  # the blend is over: on the target again
+    assert out[k_end].position_m == pytest.approx((1.2 + s.position_m[0], 0.9 + s.position_m[1]), abs=1e-15)
+
+
+def test_a_target_profile_beyond_its_platforms_envelope_is_refused_before_anything_moves():
+    code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--set", "target.spec.hs_m=6.0",
+                             "--set", "target.spec.ramp_s=0.5", *SHORT)
+    assert code == 2, said + err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "target.spec" in lines[0] and "EM1500 envelope" in lines[0], err
+    assert "router" not in said  # refused before a process started
+    code, said, err = run_hil("sim", "ship-to-ship", "--set", "target.point_m=[0.0, nan]", *SHORT)
+    assert code == 2 and "target.point_m" in err and len(err.strip().splitlines()) == 1, said + err
+
+
+def test_the_compiled_loop_plays_ship_to_ship_as_the_python_loop_bit_for_bit():
+    from hil.sim import compiled, loop
+    from hil.review.series import SeriesCollector
+
+    setup = build(load_scenario("ship-to-ship", ["duration_s=2.0"]))
+    collector = SeriesCollector(400, setup.plant.rig.geometry.base_offset_m)
+    loop.run(setup, collector)
+    python = collector.series()
+    _, fast = compiled.run(setup)
+    for name in ("tool_global_m", "x_ref_local_m", "u", "q", "target_m"):
+        assert np.array_equal(getattr(python, name), getattr(fast, name)), name
+    assert np.max(np.abs(fast.target_m)) > 1e-4  # the target moves (its ramp-in), so the test can fail
+
+
+@pytest.fixture(scope="module")
+def lockstep_and_sim(tmp_path_factory):
+    out = tmp_path_factory.mktemp("s2s")
+    code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--out", str(out / "ls.mcap"), *SHORT)
+    assert code == 0 and "600/600 ticks" in said, said + err
+    code, said, err = run_hil("sim", "ship-to-ship", "--out", str(out / "sim.mcap"), "--quiet", *SHORT)
+    assert code == 0, said + err
+    return out / "ls.mcap", out / "sim.mcap"
+
+
+@pytest.mark.slow
+def test_lockstep_ship_to_ship_is_hil_sim_bit_for_bit_with_both_platforms_recorded(lockstep_and_sim):
+    ls, sim = (open_recording(p) for p in lockstep_and_sim)
+    for stream, names in {"target/state": ("position", "orientation_rpy", "velocity", "acceleration", "leg_length",
+                                           "header.t"),
+                          "platform/state": ("position", "orientation_rpy", "header.t"),
+                          "controller/status": ("x_ref", "xd_ref", "qd_ref"), "controller/command": ("u",),
+                          "plant/state": ("q", "qd", "tool_global")}.items():
+        a, b = ls.stream(f"hil/local/{stream}"), sim.stream(f"hil/local/{stream}")
+        assert len(b) == 600 and len(a) >= 600, stream
+        for name in names:
+            assert np.array_equal(np.asarray(a[name])[:600], np.asarray(b[name])), f"{stream}.{name}"
+    # the target's platform is its own, not the crane's
+    assert not np.array_equal(np.asarray(ls.stream("hil/local/target/state")["position"])[:600],
+                              np.asarray(ls.stream("hil/local/platform/state")["position"])[:600])
+
+
+@pytest.mark.slow
+def test_review_shows_the_relative_motion_and_the_residual(lockstep_and_sim, tmp_path):
+    code, said, err = run_hil("review", str(lockstep_and_sim[0]), "--out-dir", str(tmp_path), "--quiet")
+    assert code == 0, said + err
+    values = {line.split()[0]: line.split()[1] for line in said.splitlines() if line.startswith("S2S_")}
+    assert float(values["S2S_relative_motion_rms_mm"]) > 1.0  # the ramp-in of both vessels
+    ratio = float(values["S2S_relative_error_rms_mm"]) / float(values["S2S_relative_motion_rms_mm"])
+    assert float(values["S2S_error_over_motion"]) == pytest.approx(ratio, rel=1e-5)
+    assert (tmp_path / "ship_to_ship_relative.png").stat().st_size > 10_000
+
+
+def _events(rec) -> list[tuple[float, str, str]]:
+    ev = rec.stream("hil/local/events")
+    return [(float(t), k, d) for t, k, d in zip(ev["header.t"], ev["kind"], ev["detail"])]
+
+
+def _reference_in_w(rec) -> tuple[np.ndarray, np.ndarray]:
+    """t and the controller's reference put back into W through the platform's pose (docs/conventions.md)."""
+    status, plat = rec.stream("hil/local/controller/status"), rec.stream("hil/local/platform/state")
+    n = len(status)
+    x_l = np.asarray(status["x_ref"])
+    pos, rpy = np.asarray(plat["position"])[:n], np.asarray(plat["orientation_rpy"])[:n]
+    r0 = np.array([0.0, 0.25])  # the reference rig's base offset
+    phi = -rpy[:, 1]
+    a = x_l + r0
+    w = np.column_stack([np.cos(phi) * a[:, 0] - np.sin(phi) * a[:, 1], np.sin(phi) * a[:, 0] + np.cos(phi) * a[:, 1]])
+    return np.asarray(status["header.t"]), w - r0 + pos[:, [0, 2]]
+
+
+@pytest.mark.slow
+def test_a_stale_target_is_held_then_the_move_ends_safely_with_events(tmp_path):
+    out = tmp_path / "stale.mcap"
+    faults = ('events=[{at_s=0.8, kind="stream_fault", stream="target/state", dropout=true, duration_s=0.2}, '
+              '{at_s=1.5, kind="stream_fault", stream="target/state", dropout=true, duration_s=1.0}]')
+    code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--out", str(out), *SHORT, *NOISELESS,
+                              "--set", faults)
+    assert code == 0 and "600/600 ticks" in said, said + err
+    rec = open_recording(out)
+    kinds = [(t, k) for t, k, _ in _events(rec) if k.startswith("target_")]
+    assert [k for _, k in kinds] == ["target_stale", "target_resumed", "target_stale", "target_lost"]
+    (t_stale, _), _, (t_stale2, _), (t_lost, _) = kinds
+    assert t_stale == pytest.approx(0.815) and t_stale2 == pytest.approx(1.515)  # 3 periods old is still fresh
+    assert t_lost == pytest.approx(t_stale2 + 0.5)  # the hold's bound (target.stale_hold_s)
+    t, ref_w = _reference_in_w(rec)
+    held = ref_w[t >= t_stale2 - 1e-9]
+    assert np.max(np.abs(held - held[0])) < 1e-6  # held still in W through the hold and after the end
+    assert np.max(np.abs(np.diff(ref_w, axis=0))) < 1e-3  # never a jump: not at the hold, the resume or the end
+    status = [line for line in said.splitlines() if line.startswith("hil run: ended")]
+    assert status and "ARMED" in status[0] and "SAFE" not in status[0]
+
+
+@pytest.mark.slow
+def test_a_killed_target_generator_is_held_then_the_move_ends(tmp_path):
+    out = tmp_path / "kill.mcap"
+    code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--out", str(out), *SHORT, *NOISELESS,
+                              "--set", 'events=[{at_s=1.0, kind="kill", service="target"}]')
+    assert code == 0 and "600/600 ticks" in said, said + err
+    assert "target exited with -9" in said + err  # as planned: said, not a failure
+    rec = open_recording(out)
+    events = _events(rec)
+    assert any(k == "fault" and "target killed at t = 1.0000 s" in d for _, k, d in events)
+    kinds = [(t, k) for t, k, _ in events if k.startswith("target_")]
+    assert [k for _, k in kinds] == ["target_stale", "target_lost"]
+    assert kinds[1][0] - kinds[0][0] == pytest.approx(0.5)
+    t, ref_w = _reference_in_w(rec)
+    assert np.max(np.abs(np.diff(ref_w, axis=0))) < 1e-3
+    after = ref_w[t >= kinds[0][0] - 1e-9]
+    assert np.max(np.abs(after - after[0])) < 1e-6
+    assert len(rec.stream("hil/local/target/state")) < 220  # it died at its state of t = 1 s (states ~0..201)
+
+
+def test_the_shipped_scenario_is_ship_to_ship():
+    setup = build(load_scenario("ship-to-ship", ["duration_s=1.0"]))
+    sc = setup.scenario
+    assert setup.target is not None and sc.target.spec.seed != sc.platform.spec.seed  # independent seas
+    assert (sc.target.spec.hs_m, sc.target.spec.tp_s, sc.target.spec.scale) == (2.5, 8.0, 10.0)
+    assert (sc.platform.spec.hs_m, sc.platform.spec.tp_s, sc.platform.spec.scale) == (2.5, 8.0, 10.0)
+    assert (ROOT / "hil" / "scenarios" / "ship-to-ship.toml").exists()
