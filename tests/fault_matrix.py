@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-SERVICES = ("router", "recorder", "platform", "controller", "plant", "agent")
+SERVICES = ("router", "recorder", "platform", "target", "controller", "plant", "agent")
 MODES = ("real-time", "lockstep")
 FAULTS = ("kill -9", "SIGSTOP 2 s", "restart")
 FAULT_IDS = {"kill -9": "kill", "SIGSTOP 2 s": "stop", "restart": "restart"}
@@ -152,6 +152,17 @@ ROWS: tuple[Row, ...] = (
          "lockstep_timeout, safe_entered; `FAILED: platform exited with -9`, exit 1",
          "no"),
     _row("platform", LS, STOP, PAUSED, GAPLESS, "nothing to tell: exit 0", "not needed"),
+    # ship to ship's second platform (`hil run ship-to-ship`: a scenario kill event at 1 s of 3 s)
+    _row("target", LS, KILL,
+         "stays ARMED and runs to the end: the controller stops waiting for target/state once the target's "
+         "liveliness goes, its last state goes stale 3 periods later (target_stale: the tool holds the last target "
+         "in W) and the ship-to-ship move ends target.stale_hold_s (0.5 s) after that (target_lost); no step",
+         "closed cleanly; target/state ends at the kill, the other streams to the end",
+         "target_stale, target_lost; `as planned: target exited with -9`, exit 0",
+         "not needed: the crane holds; following again is a new session",
+         "test_ship_to_ship.py::test_a_killed_target_generator_is_held_then_the_move_ends"),
+    _row("target", LS, STOP, "", "", "", "", ""),
+    _row("target", RT, KILL, "", "", "", "", ""),
     _row("controller", LS, KILL,
          "SAFE at the next tick: liveliness_lost",
          "closed cleanly; the run's last tick aborted",
