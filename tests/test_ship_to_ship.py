@@ -221,6 +221,9 @@ def test_a_stale_target_is_held_then_the_move_ends_safely_with_events(tmp_path):
     assert np.max(np.abs(np.diff(ref_w, axis=0))) < 1e-3  # never a jump: not at the hold, the resume or the end
     status = [line for line in said.splitlines() if line.startswith("hil run: ended")]
     assert status and "ARMED" in status[0] and "SAFE" not in status[0]
+    # The controller replayed on the recorded inputs (target/state by its seq) gives the recorded commands exactly.
+    code, said, err = run_hil("replay", str(out), "--controller", "--quiet")
+    assert code == 0 and "max |du| = 0.000e+00" in said, said + err
 
 
 @pytest.mark.slow

@@ -226,7 +226,10 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
     from hil.messages.codec import measurement_of
     from hil.recording.session_file import METADATA_NAME
     from hil.scenario.events import apply_setpoint, setpoint_ticks
+    from crane_controller.controller import step_on
+    from crane_controller.target_follow import TRACK_START, follow
     from hil.sim.loop import controller_inputs, deck_feed_of_message
+    from hil.sim.target import target_sample_of_message
 
     path = Path(path)
     rec = _open(path)
@@ -250,6 +253,12 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
     platform_ks = sorted(platform_by_k)
     recorded_u = {int(m.measurement_seq): tuple(m.u) for m in rec.stream(topics["controller/command"]).messages}
     setpoints = _setpoints(rec, session)
+    target_topic = keys.topic(session, "target/state")  # ship to ship: the target the controller followed
+    by_seq = meta.get("mode") in ("lockstep", "sim")  # tick k took target/state seq k; real time: its period's
+    target_by_k = ({(int(m.header.seq) if by_seq else int(round(m.header.t / dt))): m
+                    for m in rec.stream(target_topic).messages}
+                   if setup.target is not None and target_topic in rec.topics else {})
+    track, last_target = TRACK_START, None
     scenario_setpoints = setpoint_ticks(setup.loaded, dt)  # tick -> a scenario's timed setpoint event
 
     design = cc.design(setup.controller)
@@ -283,7 +292,13 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
             plat = platform_by_k[platform_ks[j]]
         inputs = controller_inputs(setup, meas.header.seq, t, measurement_of(meas), plat.heave_rate, plat.heave_accel,
                                    deck_feed_of_message(plat))
-        state, out = cc.step(design, state, inputs)
+        move = state.move
+        ref = move.at(t)
+        if setup.target is not None:  # as services/controller.py: the period's target, else the last one
+            last_target = target_by_k.get(k, last_target)
+            sample = target_sample_of_message(setup.target.point_m, last_target) if last_target is not None else None
+            track, ref, _event = follow(setup.target.follow, track, t, sample, ref)
+        state, out = step_on(design, state, inputs, ref, move.lean(t))
         u_rec = recorded_u.get(int(meas.header.seq))
         if u_rec is not None:
             compared += 1
