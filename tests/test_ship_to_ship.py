@@ -30,7 +30,9 @@ from hil.scenario.build import build
 from hil.scenario.schema import load_scenario
 
 SHORT = ["--set", "duration_s=3.0"]
-NOISELESS = ["--set", "plant.sensor_noise=false"]  # the reference put back into W through the true pose: exact
+# The reference put back into W through the true pose is exact without the leg noise, and it is the held target
+# alone without the swing damping's offset (which settles the payload about it).
+NOISELESS = ["--set", "plant.sensor_noise=false", "--set", "controller.swing_damping='off'"]
 PARAMS = FollowParams(stale_after_s=0.015, hold_s=0.5, resume_s=1.0)
 DT = 0.005
 
