@@ -8,10 +8,13 @@ refused before anything moves; `hil review` of a short recording. Real processes
 from __future__ import annotations
 
 import math
+import os
+import signal
+import threading
 
 import numpy as np
 import pytest
-from hil_process import ROOT
+from hil_process import ROOT, HilProcess
 from test_services_lockstep import run_hil
 
 from crane_controller.target_follow import (
@@ -183,6 +186,30 @@ def test_review_shows_the_relative_motion_and_the_residual(lockstep_and_sim, tmp
     ratio = float(values["S2S_relative_error_rms_mm"]) / float(values["S2S_relative_motion_rms_mm"])
     assert float(values["S2S_error_over_motion"]) == pytest.approx(ratio, rel=1e-5)
     assert (tmp_path / "ship_to_ship_relative.png").stat().st_size > 10_000
+
+
+STOP_S = 2.0  # the SIGSTOP's length, under the tick timeout below
+
+
+@pytest.mark.slow
+def test_a_paused_target_generator_pauses_the_lockstep_session_bit_for_bit(lockstep_and_sim, tmp_path):
+    out = tmp_path / "paused.mcap"
+    proc = HilProcess("run", "ship-to-ship", "--mode", "lockstep", "--out", str(out), *SHORT, "--tick-timeout-s", "4")
+    pid = int(proc.wait_line(r"^started target pid=(\d+)", 60).group(1))
+    proc.wait_line(r"^all services ready", 90)  # stopped now, it cannot have sent state 0: tick 0 waits for it
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        threading.Event().wait(STOP_S)  # the fault's length, not a wait for anything
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    assert proc.finish(90) == 0, proc.said()
+    assert "600/600 ticks" in proc.said() and "lockstep_timeout" not in proc.said()
+    paused, sim = open_recording(out), open_recording(lockstep_and_sim[1])
+    for stream, names in {"target/state": ("position", "velocity", "acceleration"), "controller/status": ("x_ref",),
+                          "controller/command": ("u",), "plant/state": ("q", "tool_global")}.items():
+        a, b = paused.stream(f"hil/local/{stream}"), sim.stream(f"hil/local/{stream}")
+        for name in names:
+            assert np.array_equal(np.asarray(a[name])[:600], np.asarray(b[name])), f"{stream}.{name}"
 
 
 def _events(rec) -> list[tuple[float, str, str]]:
