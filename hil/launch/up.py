@@ -159,6 +159,9 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     from hil.transport.agent_link import AgentClient
 
     setup = build(load_scenario(m.session.scenario, scenario_overrides(m)))  # a bad scenario fails here, not remotely
+    if setup.target is not None:  # its controller would wait for a target/state no manifest can place yet
+        raise UpError(f"{m.source}: scenario {setup.scenario.name!r} is ship to ship ([target]): `hil up` does not "
+                      "place the target's generator yet; run it with `hil run` (docs/ship-to-ship.md)")
     n = int(round(setup.scenario.duration_s / setup.control_dt_s))
     session, mode = m.session.name, m.session.time_mode
     inbox: queue.SimpleQueue = queue.SimpleQueue()
