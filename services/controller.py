@@ -226,10 +226,7 @@ def run(svc: Service) -> None:
 
     def on_target(r) -> None:
         try:
-            msg = codec.platform_in(r.payload, TARGET_STREAM)
-            if len(msg.position) != 3 or len(msg.orientation_rpy) != 3 or len(msg.velocity) != 6 \
-                    or len(msg.acceleration) != 6:
-                raise codec.BadInput("a target/state needs its pose, velocity and acceleration (3, 3, 6, 6 values)")
+            msg = target_in(r.payload)
         except codec.BadInput as exc:  # the last good one stands, and goes stale (crane_controller.target_follow)
             svc.refuse(TARGET_STREAM, str(exc))
             return
@@ -272,6 +269,15 @@ def run(svc: Service) -> None:
         lockstep(svc, box, join)
     else:
         real_time(svc, box, ctl, latest)
+
+
+def target_in(payload) -> PlatformState:
+    """A target/state as the controller takes it: a platform state of that stream (codec.platform_in) with its whole
+    pose, velocity and acceleration (the followed point needs them); codec.BadInput naming what is wrong otherwise."""
+    msg = codec.platform_in(payload, TARGET_STREAM)
+    if len(msg.position) != 3 or len(msg.orientation_rpy) != 3 or len(msg.velocity) != 6 or len(msg.acceleration) != 6:
+        raise codec.BadInput("a target/state needs its pose, velocity and acceleration (3, 3, 6, 6 values)")
+    return msg
 
 
 def lockstep_join(svc: Service, ctl: Controller) -> TickJoin:

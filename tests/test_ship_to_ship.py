@@ -282,3 +282,28 @@ def test_the_shipped_scenario_is_ship_to_ship():
     assert (sc.target.spec.hs_m, sc.target.spec.tp_s, sc.target.spec.scale) == (2.5, 8.0, 10.0)
     assert (sc.platform.spec.hs_m, sc.platform.spec.tp_s, sc.platform.spec.scale) == (2.5, 8.0, 10.0)
     assert (ROOT / "hil" / "scenarios" / "ship-to-ship.toml").exists()
+
+
+def test_the_controller_takes_only_a_whole_target_state_of_its_own_stream():
+    import platform_motion as pm
+    from hil.messages import codec
+    from hil.messages.heave_hil_pb2 import PlatformState
+    from hil.sim.target import target_sample, target_sample_of_message
+    from services.controller import target_in
+
+    target = build(load_scenario("ship-to-ship", ["duration_s=10.0"])).target
+    st = pm.platform_state_at(target.profile, target.geometry, 7.0)
+    good = codec.platform_state(codec.header(7.0, 1400, "b", 1, "target/state"), st, "", False)
+    # What the service decodes is what hil sim computes, to the bit.
+    assert target_sample_of_message(target.point_m, target_in(good)) == target_sample(target.point_m, 7.0, st)
+    other = codec.platform_state(codec.header(7.0, 1400, "b", 1, "platform/state"), st, "", False)
+    no_pose = PlatformState.FromString(good)
+    for name in ("position", "orientation_rpy", "velocity", "acceleration"):
+        no_pose.ClearField(name)
+    nan = PlatformState.FromString(good)
+    nan.position[2] = math.nan
+    for bad, why in ((other, "platform/state"), (no_pose.SerializeToString(), "pose"),
+                     (nan.SerializeToString(), "not finite"),
+                     (b"\xff\xfe garbage", None)):
+        with pytest.raises(codec.BadInput, match=why):
+            target_in(bad)
