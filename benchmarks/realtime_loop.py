@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -34,7 +35,8 @@ import numpy as np
 
 import hil.session.run as rs
 from benchmarks.proc import children_of, thread_cpu_s
-from benchmarks.zenoh_floor import cores, measure_floor, measure_loop_floor
+from benchmarks.stall_sentinel import Sentinel, overlapping
+from benchmarks.zenoh_floor import cores, measure_floor, measure_loop_floor, measure_loop_ladder
 from hil.recording.reader import open_recording
 
 MISS_TARGETS = {200.0: 0.0, 500.0: 0.001}  # rate -> missed-deadline fraction allowed
@@ -61,11 +63,23 @@ def loop_figures(path: Path) -> dict:
     arm = list(states["arm_state"])
     safe = [e.detail for e in rec.stream(next(tp for tp in rec.topics if tp.endswith("/events")))
             if e.kind == "safe_entered"]
-    late = [(rx[i] - tx[i]) / 1e3 if rx[i] > 0 else float("inf") for i in unexplained]  # inf: never answered
+    late = [(rx[i] - tx[i]) / 1e3 if rx[i] > 0 else float("inf") for i in unexplained]  # inf: not before the boundary
+    # Which side was late: the controller's own stamp on its answer (same host, same clock) splits the exchange.
+    commands = rec.stream(next(tp for tp in rec.topics if tp.endswith("/controller/command")))
+    answered_at = dict(zip((int(v) for v in commands["measurement_seq"]),
+                           (int(v) for v in commands["header.publish_time_ns"])))
+    mseq = np.asarray(timing["measurement_seq"], dtype=np.int64)
+    split = []
+    for i in unexplained[:5]:
+        stamp = answered_at.get(int(mseq[i]))
+        split.append("no answer" if stamp is None else f"answered {(stamp - tx[i]) / 1e3:.0f} us after the measurement")
     return {
         "periods": len(missed), "misses": int(missed.sum()), "miss_fraction": float(missed.mean()) if len(missed) else 0.0,
         "misses_host_stall": int(sum(stall)), "misses_unexplained": len(unexplained),
         "unexplained_latency_us": [round(v) if v != float("inf") else "none" for v in late[:5]],
+        "unexplained_split": split,
+        # wall-clock windows of the unexplained misses: measurement out -> the next period's boundary
+        "unexplained_windows": [(int(tx[i]), int(tx[i] + period_s * 1e9)) for i in unexplained],
         "p50_us": float(np.percentile(lat_us, 50)), "p99_us": float(np.percentile(lat_us, 99)),
         "p999_us": float(np.percentile(lat_us, 99.9)), "max_us": float(lat_us[-1]),
         "wake_late_p99_us": float(np.percentile(wake_s, 99)) * 1e6, "wake_late_max_ms": float(wake_s.max()) * 1e3,
@@ -131,6 +145,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--floor-n", type=int, default=3000)
     p.add_argument("--loop-link", action="append", choices=("router", "peer", "mesh"),
                    help="hil run --loop-link layouts to run (repeatable; default: peer, real time's default)")
+    p.add_argument("--keep", type=Path, default=None, metavar="DIR",
+                   help="keep the recording of every run with a missed deadline the adapter's timing does not explain")
+    p.add_argument("--sentinel", action="store_true",
+                   help="watch every CPU from SCHED_FIFO 99 during each session (benchmarks.stall_sentinel) and "
+                        "name the host stalls under the misses the adapter's timing does not explain")
+    p.add_argument("--floor-ladder", action="store_true",
+                   help="also the loop-placed floor with each of the loop's additions in turn (direct callbacks, "
+                        "advanced publishers, the recorder's copy through a router: benchmarks.zenoh_floor)")
     p.add_argument("--thread-cpu", action="store_true",
                    help="print every process's CPU per period, by thread (from /proc, over the run)")
     args = p.parse_args(argv)
@@ -145,27 +167,46 @@ def main(argv: list[str] | None = None) -> int:
         where = f" (ping CPU {f['placement']['plant']}, echo CPU {f['placement']['controller']}, SCHED_FIFO)" if "placement" in f else ""
         print(f"floor {name:>6}: RTT p50 {f['rtt_p50_us']:6.0f} us  p99 {f['rtt_p99_us']:6.0f} us  p99.9 "
               f"{f['rtt_p999_us']:6.0f} us  {f['round_trips_per_s']:5.0f} round trips/s{where}", flush=True)
+    for step in (measure_loop_ladder(args.floor_n, runs=3) or []) if args.floor_ladder else []:
+        print(f"floor ladder {step['extras']:>24}: RTT p50 {step['rtt_p50_us']:6.0f} us  p99 {step['rtt_p99_us']:6.0f} us  "
+              f"p99.9 {step['rtt_p999_us']:6.0f} us", flush=True)
     priorities = {"both": [True, False], "on": [True], "off": [False]}[args.priority]
     with tempfile.TemporaryDirectory() as tmp:
         for rate, link, rt, run in [(r, k, q, i) for r in args.rates for k in links for q in priorities
                                     for i in range(args.runs)]:
             out = Path(tmp) / f"loop-{rate:g}-{link}-{int(rt)}-{run}.mcap"
             probe = ThreadProbe() if args.thread_cpu else None
-            outcome = session(rate, args.duration_s, link, rt, out, probe)
+            sentinel = Sentinel().start() if args.sentinel else None
+            try:
+                outcome = session(rate, args.duration_s, link, rt, out, probe)
+            finally:
+                stalls = sentinel.stop() if sentinel is not None else None
             label = f"{rate:5.0f} Hz {link:>6} rt-priority {'on ' if rt else 'off'} run {run + 1}"
             if not out.exists():
                 print(f"{label}: FAILED {outcome.failures}")
                 continue
             f = loop_figures(out)
+            if args.keep is not None and f["misses_unexplained"]:
+                args.keep.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(out, args.keep / out.name)
             floor = floors["router" if link == "router" else "loop"]
             c = (outcome.metrics or {}).get("C_efficiency")
             print(f"{label}: latency p50 {f['p50_us']:5.0f} us  p99 {f['p99_us']:5.0f} us  p99.9 {f['p999_us']:5.0f} us  "
                   f"max {f['max_us']:6.0f} us | missed {f['misses']}/{f['periods']} ({f['miss_fraction']:.3%}; "
                   f"{f['misses_host_stall']} after a late wake-up of the adapter, {f['misses_unexplained']} other"
-                  + (f", their latency {f['unexplained_latency_us']} us" if f["misses_unexplained"] else "")
+                  + (f", their latency {f['unexplained_latency_us']} us ({'; '.join(f['unexplained_split'])})"
+                     if f["misses_unexplained"] else "")
                   + f") | wake late p99 {f['wake_late_p99_us']:.0f} us, max {f['wake_late_max_ms']:.1f} ms | "
                   f"ARMED {f['armed_fraction']:.1%}" + (f" | C_efficiency {c:.4f}" if c is not None else "")
                   + f" | {verdicts(rate, f, floor)}", flush=True)
+            if stalls is not None:
+                print("      host stalls (SCHED_FIFO 99 sentinel, > 1 ms): " + ", ".join(
+                    f"CPU {c['cpu']} {len(c['stalls'])} (worst {max((v for _, v in c['stalls']), default=0) / 1e6:.1f} ms)"
+                    for c in stalls))
+                for start_ns, end_ns in f["unexplained_windows"][:10]:
+                    under = overlapping(stalls, start_ns, end_ns)
+                    print("      unexplained miss: " + (", ".join(f"CPU {c} stalled {ms:.1f} ms" for c, ms in under)
+                                                        if under else "no host stall seen"))
             for detail in f["safe"][:3]:
                 print(f"      SAFE: {detail}")
             if probe is not None:
