@@ -342,9 +342,9 @@ def _observe(connect: list[str], advanced: bool) -> int:
                     session.put(OBSERVED_KEY, b"")
 
         if advanced:
-            _subscriber = recovery.declare_subscriber(session, "bench/floor/p*ng", on_sample)
+            _subscriber = recovery.declare_subscriber(session, "bench/floor/p$*ng", on_sample)
         else:
-            _subscriber = session.declare_subscriber("bench/floor/p*ng", on_sample)
+            _subscriber = session.declare_subscriber("bench/floor/p$*ng", on_sample)
         while not stop.wait(1.0):
             pass
     return 0
