@@ -23,6 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from benchmarks.proc import RT_WAIT_S
 from benchmarks.zenoh_floor import cores
 from hil.scenario.schema import load_scenario
 from hil.session.run import run_session
@@ -59,7 +60,7 @@ def stop_load(procs: list[subprocess.Popen]) -> None:
 
 def one_session(backend: str, duration_s: float, out: Path, keep: Path) -> dict:
     o = run_session(SCENARIO, [f"duration_s={duration_s}"], mode="real-time", out=out, verbose=False,
-                    rt_priority=True, backend=backend)
+                    rt_priority=True, backend=backend, rt_wait_s=RT_WAIT_S)
     v = o.verdict
     if out.exists() and not (v and v.summary.startswith("ended ARMED")):  # the evidence of a session that failed
         keep.mkdir(parents=True, exist_ok=True)

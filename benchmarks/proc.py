@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import os
 
+RT_WAIT_S = 1800.0  # a real-time benchmark session waits this long for the host's real-time lease (a test suite's turn)
+
 _TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 
 

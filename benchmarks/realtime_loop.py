@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 import hil.session.run as rs
-from benchmarks.proc import children_of, thread_cpu_s
+from benchmarks.proc import RT_WAIT_S, children_of, thread_cpu_s
 from benchmarks.stall_sentinel import Sentinel, overlapping
 from benchmarks.zenoh_floor import cores, measure_floor, measure_loop_floor, measure_loop_ladder
 from hil.recording.reader import open_recording
@@ -118,7 +118,8 @@ def session(rate: float, duration_s: float, link: str, rt: bool, out: Path, prob
         rs.say_line = probe.say  # the runner's own lines (pids, running, finished)
     try:
         return rs.run_session("paper-c", [f"duration_s={duration_s}", f"rig.timing.control_rate_hz={rate}"],
-                              mode="real-time", out=out, verbose=probe is not None, rt_priority=rt, loop_link=link)
+                              mode="real-time", out=out, verbose=probe is not None, rt_priority=rt, loop_link=link,
+                              rt_wait_s=RT_WAIT_S)
     finally:
         rs.say_line = previous
 

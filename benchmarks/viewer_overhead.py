@@ -33,6 +33,7 @@ import numpy as np
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import hil.session.run as rs  # noqa: E402
+from benchmarks.proc import RT_WAIT_S  # noqa: E402
 from hil.recording.reader import open_recording  # noqa: E402
 from hil.transport import keys  # noqa: E402
 from hil.session.processes import free_loopback_port  # noqa: E402
@@ -73,7 +74,8 @@ def one(mode: str, duration_s: float, viewer: str, tmp: Path, i: int, rt_priorit
     try:
         outcome = rs.run_session(SCENARIO, [f"duration_s={duration_s}"], mode=mode, out=out, verbose=False,
                                  viewer=str(out.with_suffix(".rrd")) if viewer == "rerun" else None,
-                                 foxglove=foxglove, rt_priority=rt_priority and mode == "real-time")
+                                 foxglove=foxglove, rt_priority=rt_priority and mode == "real-time",
+                                 rt_wait_s=RT_WAIT_S)
     except Exception as exc:  # e.g. a recorder killed at shutdown on a loaded machine: report, go on
         return {"ticks_per_s": float("nan"), "ticks": 0, "failures": [f"{type(exc).__name__}: {exc}"]}
     row = {"ticks_per_s": outcome.ticks_per_s, "ticks": outcome.ticks_done, "failures": outcome.failures}

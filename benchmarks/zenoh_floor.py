@@ -38,7 +38,9 @@ from typing import Literal
 import zenoh
 import zenoh.ext as zext
 
+from benchmarks.proc import RT_WAIT_S
 from hil.session.processes import fifo_all_threads
+from hil.session.rt_lease import RealTimeLease
 from hil.session.scheduling import FEED_PRIORITY, RECORDER_PRIORITY
 from hil.transport import recovery
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
@@ -291,14 +293,20 @@ def measure_loop_floor(n: int = 3000, payload_size: int = 150, *, runs: int = 3,
     cpus = loop_placement()
     if cpus is None:
         return None
-    out = subprocess.run([sys.executable, "-m", "benchmarks.zenoh_floor", "--topology", "peer", "--n", str(n),
-                          "--runs", str(runs), "--payload", str(payload_size), "--json",
-                          "--cpu", str(cpus["plant"]), "--fifo", str(RT_PRIORITY),
-                          "--echo-cpu", str(cpus["controller"]), *extras.argv()],
-                         capture_output=True, text=True, timeout=120 + n * runs / 100)
+    with RealTimeLease("zenoh-floor").acquire(RT_WAIT_S):  # SCHED_FIFO at the loop's priority: not beside a session
+        out = _run_placed_floor(n, payload_size, runs, extras, cpus, RT_PRIORITY)
     if out.returncode != 0:
         raise RuntimeError(f"loop floor failed: {out.stderr.strip().splitlines()[-1:]}")
     return {**json.loads(out.stdout.strip().splitlines()[-1]), "placement": cpus}
+
+
+def _run_placed_floor(n: int, payload_size: int, runs: int, extras: Extras, cpus: dict[str, int],
+                      priority: int) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "benchmarks.zenoh_floor", "--topology", "peer", "--n", str(n),
+                          "--runs", str(runs), "--payload", str(payload_size), "--json",
+                          "--cpu", str(cpus["plant"]), "--fifo", str(priority),
+                          "--echo-cpu", str(cpus["controller"]), *extras.argv()],
+                         capture_output=True, text=True, timeout=120 + n * runs / 100)
 
 
 def measure_loop_ladder(n: int = 3000, payload_size: int = 150, *, runs: int = 3) -> list[dict] | None:

@@ -1,6 +1,7 @@
 """Shared fixtures. Keep this file small: per-area fixtures belong in their test modules."""
 from __future__ import annotations
 
+import os
 import socket
 from collections.abc import Callable
 
@@ -11,6 +12,10 @@ from hypothesis import settings
 # fails a correct test on a loaded 2-core host (seen: 222 ms in test_trajectory), so it is off.
 settings.register_profile("suite", deadline=None)
 settings.load_profile("suite")
+
+# A real-time session of the suite waits its turn behind another one on this host (another checkout's
+# suite, a benchmark) instead of being refused: hil.session.rt_lease, `hil run --rt-wait-s`.
+os.environ.setdefault("HIL_RT_WAIT_S", "120")
 
 
 def _free_loopback_port() -> int:

@@ -150,6 +150,14 @@ def cmd_run(args) -> int:
         raise UserError("--rig, --platform-rig and --signing-key need --backend mavlink")
     if args.max_clock_offset_ms is not None and not args.max_clock_offset_ms > 0:
         raise UserError(f"--max-clock-offset-ms {args.max_clock_offset_ms}: expected a positive number of ms")
+    from hil.session.rt_lease import HostBusy, default_wait_s
+
+    try:
+        rt_wait_s = default_wait_s() if args.rt_wait_s is None else args.rt_wait_s
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if not rt_wait_s >= 0:
+        raise UserError(f"--rt-wait-s {args.rt_wait_s}: expected a number of seconds >= 0")
     foxglove = None
     if args.foxglove_port is not None:
         from hil.session.run import FoxgloveServe
@@ -161,13 +169,16 @@ def cmd_run(args) -> int:
         foxglove = FoxgloveServe(args.foxglove_port, args.foxglove_host, args.foxglove_wait_s)
     elif args.foxglove_wait_s or args.foxglove_host != "127.0.0.1":
         raise UserError("--foxglove-host and --foxglove-wait-s need --foxglove-port")
-    outcome = run_session(args.scenario, args.set, mode=args.mode, out=Path(args.out) if args.out else None,
-                          tick_timeout_s=args.tick_timeout_s, arm=not args.no_arm,
-                          rt_priority=args.mode == "real-time" if args.rt_priority is None else args.rt_priority,
-                          listen=args.listen, loop_link=args.loop_link, viewer=args.viewer, backend=args.backend,
-                          rig=args.rig, platform_rig=args.platform_rig, signing_key=args.signing_key,
-                          max_clock_offset_ns=None if args.max_clock_offset_ms is None
-                          else int(round(args.max_clock_offset_ms * 1e6)), foxglove=foxglove)
+    try:
+        outcome = run_session(args.scenario, args.set, mode=args.mode, out=Path(args.out) if args.out else None,
+                              tick_timeout_s=args.tick_timeout_s, arm=not args.no_arm,
+                              rt_priority=args.mode == "real-time" if args.rt_priority is None else args.rt_priority,
+                              listen=args.listen, loop_link=args.loop_link, viewer=args.viewer, backend=args.backend,
+                              rig=args.rig, platform_rig=args.platform_rig, signing_key=args.signing_key,
+                              max_clock_offset_ns=None if args.max_clock_offset_ms is None
+                              else int(round(args.max_clock_offset_ms * 1e6)), foxglove=foxglove, rt_wait_s=rt_wait_s)
+    except HostBusy as exc:
+        raise UserError(str(exc)) from None
     print(f"{args.scenario} ({args.mode}): {outcome.ticks_done}/{outcome.ticks_total} ticks in {outcome.wall_s:.2f} s "
           f"({outcome.ticks_per_s:.0f} ticks/s), recorded to {outcome.path}")
     print_outcome(outcome)
@@ -347,6 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-clock-offset-ms", type=float, default=None, metavar="MS",
                    help="real-time: refuse to start when a service's measured clock offset from the runner's is "
                         "beyond this (default: a quarter of the control period, 1.25 ms at 200 Hz)")
+    p.add_argument("--rt-wait-s", type=float, default=None, metavar="S",
+                   help="real-time with --rt-priority: if another such session runs on this host (one at a time: "
+                        "their loops would share the CPUs at the same priority), wait up to S s for it to end "
+                        "(default: $HIL_RT_WAIT_S, else 0: refuse at once)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("profile", help="heave profiles: preview a profile file (series, statistics, envelope)")

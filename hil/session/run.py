@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil.messages import codec
+from hil.session.rt_lease import RealTimeLease
 from hil.messages.heave_hil_pb2 import (
     ArmReply,
     ArmRequest,
@@ -102,9 +103,10 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
                 loop_link: str | None = None, viewer: str | None = None, backend: str = "sim",
                 rig: str | None = None, platform_rig: str | None = None,
                 signing_key: str | None = None, max_clock_offset_ns: int | None = None,
-                foxglove: FoxgloveServe | None = None) -> RunOutcome:
+                foxglove: FoxgloveServe | None = None, rt_wait_s: float = 0.0) -> RunOutcome:
     """Run one session as processes; loop_link: how the services are linked (see LOOP_LINKS; None: the
-    mode's default_loop_link);
+    mode's default_loop_link); real time with rt_priority first takes the host's real-time lease
+    (hil.session.rt_lease), waiting up to rt_wait_s for another session to end (HostBusy if it does not);
     backend "mavlink": the rig at `rig` (and the platform controller at `platform_rig`) over MAVLink,
     or a rig emulator started here when `rig` is None."""
     loop_link = default_loop_link(mode) if loop_link is None else loop_link
@@ -130,8 +132,16 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
     children: dict[str, Child] = {}
     ticks_done, wall_s = 0, 0.0
     emulator: Child | None = None  # hil rig-emulator, when the MAVLink backend has no rig of its own
+    lease = RealTimeLease(session)
+    if mode == "real-time" and rt_priority:
+        lease.acquire(rt_wait_s, say)
+        say(f"real-time lease: {lease.path}")
     router = RouterProcess([listen], stop_timeout_s=STOP_TIMEOUT_S)
-    endpoint = router.start()[0]
+    try:
+        endpoint = router.start()[0]
+    except BaseException:
+        lease.release()
+        raise
     say(f"router {endpoint} pid={router.process.pid}")
     if mode == "real-time":
         said = rt_router(router.process.pid) if rt_priority else ""
@@ -225,6 +235,7 @@ def run_session(scenario: str, overrides: list[str], *, mode: str = "lockstep", 
         if emulator is not None:  # after the adapter: it disarms the rig on its way out
             exit_codes["rig-emulator"] = stop_all({"rig-emulator": emulator}, say, ["rig-emulator"])["rig-emulator"]
             children["rig-emulator"] = emulator
+        lease.release()  # every process of the session has ended
     for name, code in exit_codes.items():
         if code not in (0, None) and not any(f.startswith(name) or f"{name} exited" in f for f in failures):
             failures.append(f"{name} exited with {code}: " + " | ".join(list(children[name].stderr_tail)[-3:]))
