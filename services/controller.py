@@ -18,7 +18,7 @@ import threading
 import time
 
 import crane_controller as cc
-from crane_controller import workspace
+from crane_controller import prediction, workspace
 from crane_controller.trajectory import MinimumJerkMove
 from hil.messages import codec
 from hil.messages.heave_hil_pb2 import (
@@ -66,6 +66,8 @@ class Controller:
         self.heave_range = workspace.heave_range(s.profile, s.scenario.duration_s)
         self.last_receive_ns: int | None = None  # real-time: monotonic ns of the last measurement answered
         self.last_inputs: tuple | None = None  # (measurement, platform, payload) of that answer, for rehearse()
+        self.predictor = s.predictor  # controller.prediction: the deck a horizon ahead, fitted from what was measured
+        self.predicted = prediction.initial_state(s.predictor) if s.predictor is not None else None
 
     def on_setpoint(self, query) -> None:
         """`hil setpoint`: check the target against the workspace, then queue a minimum-jerk move."""
@@ -123,10 +125,15 @@ class Controller:
             self.state = cc.set_move(self.state, MinimumJerkMove(start, target, t, duration))
 
     def inputs_of(self, meas: PlantMeasurement, plat: PlatformState, payload: bytes | None):
-        """The step's inputs for measurement `meas` (its doubles read from `payload` when given) and `plat`."""
+        """The step's inputs for measurement `meas` (its doubles read from `payload` when given) and `plat`, and the
+        deck predictor's state after them (None: no prediction); nothing is committed."""
         sensed = codec.measurement_of(meas) if payload is None else codec.measurement_from(meas, payload)
-        return controller_inputs(self.svc.setup, meas.header.seq, meas.header.t, sensed, plat.heave_rate,
-                                 plat.heave_accel, deck_feed_of_message(plat))
+        inputs = controller_inputs(self.svc.setup, meas.header.seq, meas.header.t, sensed, plat.heave_rate,
+                                   plat.heave_accel, deck_feed_of_message(plat))
+        if self.predictor is None:
+            return inputs, None
+        predicted, inputs = prediction.predict_inputs(self.predictor, self.predicted, inputs)
+        return inputs, predicted
 
     def rehearse(self) -> None:
         """The answer path without its effects: decode, inputs, step, encode of the last measurement, results
@@ -137,7 +144,7 @@ class Controller:
             return
         meas, plat, payload = self.last_inputs
         msg = PlantMeasurement.FromString(payload) if payload is not None else meas
-        _, out = cc.step(self.design, self.state, self.inputs_of(msg, plat, payload))
+        _, out = cc.step(self.design, self.state, self.inputs_of(msg, plat, payload)[0])
         hdr = self.svc.header_prefix(msg.header.t, self.seq)
         codec.valve_command(hdr + COMMAND_FIELD, out)
         codec.controller_status(hdr + STATUS_FIELD, out, self.swing)
@@ -157,7 +164,10 @@ class Controller:
                                    f"over {move.duration_s:.2f} s from t = {t:.3f} s")
         if self.pending_move is not None:
             self.take_setpoint(t)
-        self.state, out = cc.step(self.design, self.state, self.inputs_of(meas, plat, payload))
+        inputs, predicted = self.inputs_of(meas, plat, payload)
+        if predicted is not None:
+            self.predicted = predicted
+        self.state, out = cc.step(self.design, self.state, inputs)
         hdr = self.svc.header_prefix(t, self.seq)
         self.cmd_pub.put(codec.valve_command(hdr + COMMAND_FIELD, out))
         self.status_pub.put(codec.controller_status(hdr + STATUS_FIELD, out, self.swing))

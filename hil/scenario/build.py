@@ -15,6 +15,7 @@ from crane_controller import (
     plan_move,
     workspace,
 )
+from crane_controller import prediction
 from crane_controller.actuator import JointPidGains
 from crane_controller.estimator import EstimatorGains
 from crane_controller.model import (
@@ -52,6 +53,7 @@ class SessionSetup:
     initial_q: tuple[float, float, float, float]
     schedule: MotionSchedule | None = None  # the base profile and the scenario's inject/stop events
     mru: MruParams | None = None  # platform.motion_source = "mru": the preset at the rig's scale
+    predictor: prediction.PredictorDesign | None = None  # controller.prediction = "ar": the deck's predictor
 
     @property
     def envelope(self) -> pm.Envelope:
@@ -204,7 +206,7 @@ def build(loaded: LoadedScenario) -> SessionSetup:
     if t.kind == "line":
         inverse_kinematics(rig, t.end_m, sc.plant.initial_q3_m, loaded.source)  # the end must be reachable too
     ctrl = controller_params(sc, rig)
-    return SessionSetup(mru=mru_params(loaded, rig),
+    return SessionSetup(mru=mru_params(loaded, rig), predictor=predictor_design(loaded, rig),
         loaded=loaded, rig=rig, plant=plant, plant_packed=plant.packed(), controller=ctrl,
         platform_geometry=geometry, profile=profile, move=plan_move(ctrl, move),
         initial_q=(q[0], q[1], q[2], math.radians(sc.plant.initial_q4_deg)), schedule=schedule,
@@ -223,6 +225,25 @@ def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:
                               rig.geometry.base_offset_m)
     except mru.MruTimingError as exc:
         raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
+
+
+def predictor_design(loaded: LoadedScenario, rig: Rig) -> prediction.PredictorDesign | None:
+    """The scenario's deck-motion predictor (None: controller.prediction = "off"); its timing on the control grid."""
+    c = loaded.scenario.controller
+    if c.prediction == "off":
+        return None
+    dt = 1.0 / rig.timing.control_rate_hz
+
+    def periods(key: str) -> int:
+        value = getattr(c, key)
+        n = round(value / dt)
+        if n < 1 or abs(n * dt - value) > 1e-9:
+            raise ConfigError(loaded.source, f"controller.{key}", f"{value} s is not a whole number (>= 1) of control "
+                              f"periods ({dt} s): the predictor runs once per control period")
+        return int(n)
+
+    return prediction.design(periods("prediction_horizon_s"), periods("prediction_tap_spacing_s"), c.prediction_order,
+                             c.prediction_memory_s, c.prediction_min_fit_s, dt)
 
 
 def controller_design(setup: SessionSetup):

@@ -92,6 +92,15 @@ class ControllerSpec:
     swing_free_ramp: float = field(default=0.03, metadata={"min": 0.0, "max": 0.25})  # share of a move; 0: plain
     swing_free_lag_compensation: bool = True  # swing-free velocity reference inverts the nominal tracking loop
     friction_compensation: bool = True  # valve feed-forward supplies the oil the nominal friction pressure change needs
+    # The deck's pose and rates predicted a horizon ahead (crane_controller/prediction.py, docs/prediction.md): "off",
+    # or "ar", a linear predictor fitted online from the motion measured so far. The horizon leads the valves' and
+    # cylinders' lag plus the motion source's delay (an MRU's latency and output hold); timing: whole control periods.
+    prediction: Literal["off", "ar"] = "off"
+    prediction_horizon_s: float = field(default=0.005, metadata={"min": 0.0, "max": 0.5})
+    prediction_tap_spacing_s: float = field(default=0.025, metadata={"min": 0.0, "max": 1.0})  # the decimated window
+    prediction_order: int = field(default=6, metadata={"min": 1, "max": 16})  # taps per signal
+    prediction_memory_s: float = field(default=20.0, metadata={"min": 0.1, "max": 3600.0})  # the fit's forgetting
+    prediction_min_fit_s: float = field(default=2.0, metadata={"min": 0.0, "max": 600.0})  # fitted data before use
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from numba import njit
 
 import crane_controller as cc
 import platform_motion as pm
-from crane_controller import controller
+from crane_controller import controller, prediction
 from crane_controller.controller import ControllerOutput
 from crane_controller.trajectory import ToolReference
 from hil.plant import dynamics as dyn
@@ -79,6 +79,7 @@ class OpenLoop:
         self.noise = make_noise(setup)  # its streams continue from chunk to chunk
         self.setpoints = setpoint_ticks(setup.loaded, setup.control_dt_s)
         self.ctrl = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)  # carries the move only
+        self.predicted = prediction.initial_state(setup.predictor) if setup.predictor is not None else None
 
     def chunk(self, k0: int, k1: int) -> None:
         """Periods k0 .. k1 - 1 (the platform also at k1: the plant's step ends there)."""
@@ -122,7 +123,23 @@ class OpenLoop:
             measured = [measured_deck(setup.platform_geometry, row, plat.state(i).pose)
                         for i, row in enumerate(self.legs_measured)]
             self.deck_measured = np.array([(x, z, -pitch) for x, z, pitch in measured]).reshape(n, 3)
+        self.deck_controller = self.deck_measured  # what the controller takes as the deck's (surge, heave, phi)
+        if setup.predictor is not None:
+            self._predict(n)
         self._reference(k0, k1)
+
+    def _predict(self, n: int) -> None:
+        """The deck a horizon ahead, period by period as hil.sim.loop.run predicts it (the same floats in the same
+        order: the predictor sees only the measured deck, which does not depend on the plant)."""
+        d, rates = self.setup.predictor, self.rates
+        measured = self.deck_measured.tolist()
+        ahead = np.empty((n, 3))
+        for i, (x, z, phi) in enumerate(measured):
+            self.predicted, p = prediction.step(d, self.predicted, (x, z, phi, float(rates[i, 2]), float(rates[i, 0]),
+                                                                    float(rates[i, 4])))
+            ahead[i] = p[0:3]
+            rates[i, 2], rates[i, 0], rates[i, 4] = p[3], p[4], p[5]
+        self.deck_controller = ahead
 
     def _reference(self, k0: int, k1: int) -> None:
         """The move's reference and planned lean over periods k0 .. k1 - 1."""
@@ -271,7 +288,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
         deck_measured[k0:k1] = ol.deck_measured
         ctrl, failed = _periods(
             k0, x, u, ctrl, design, params, setup.plant_dt_s, setup.rig.timing.substeps, dt_c, ol.base, ol.heave_m,
-            ol.deck_angle_rad, ol.surge_m, ol.rates, ol.deck_measured, ol.reference, ol.draws,
+            ol.deck_angle_rad, ol.surge_m, ol.rates, ol.deck_controller, ol.reference, ol.draws,
             spec.imu_distance_m, counts_per_rad, spec.telescope_resolution_m, ol.noise.gyro_bias,
             ol.noise.accel_bias[0], ol.noise.accel_bias[1], records[k0:k1])
         t2 = perf()

@@ -17,6 +17,7 @@ import numpy as np
 
 import crane_controller as cc
 import platform_motion as pm
+from crane_controller import prediction
 from crane_controller.controller import ControllerOutput
 from hil.config import ConfigError
 from hil.plant import model as plant_model
@@ -243,6 +244,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
     wall0 = perf()
     plat = pm.platform_state_at(setup.profile, geometry, 0.0)
     tilt = platform_deck(plat)
+    predictor = setup.predictor
+    predicted = prediction.initial_state(predictor) if predictor is not None else None
     for k in range(n_periods):
         t = k * dt_c
         plat_next = pm.platform_state_at(setup.profile, geometry, t + dt_c)
@@ -252,6 +255,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
                             plat.leg_lengths_m, tilt, deck_truth(plat))
         t1 = perf()
         inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2, deck_feed(plat))
+        if predictor is not None:  # the deck a horizon ahead, from what was measured so far
+            predicted, inputs = prediction.predict_inputs(predictor, predicted, inputs)
         if k in setpoints:  # a scenario's setpoint: the same tick as the controller service
             ctrl, _move = apply_setpoint(ctrl, t, setpoints[k].target_m, setpoints[k].move_duration_s)
         ctrl, out = cc.step(design, ctrl, inputs)
