@@ -32,32 +32,57 @@ N_SIGNALS = 6  # surge, heave, deck angle, surge rate, heave rate, deck angle ra
 
 
 @dataclass(frozen=True)
-class PredictorDesign:
-    """One predictor's figures, in control periods where they are timing."""
+class SignalDesign:
+    """One signal's predictor, in control periods where it is timing."""
 
-    horizon_periods: int  # m: how far ahead (the loop's lag plus the motion source's delay)
+    horizon_periods: int  # m: the predicted increment's reach, the horizon rounded up to whole control periods
+    horizon_fraction: float  # horizon / (m dt), in (0, 1]: the share of that increment the prediction adds
     tap_spacing_periods: int  # d: the decimated window's spacing (also how often the fit is updated)
-    order: int  # taps per signal
+    order: int  # taps
     forgetting: float  # per fit update: the weight old pairs keep (exp(-d dt / memory))
     ridge: float  # relative to the mean diagonal of the normal matrix: conditions near-collinear taps
     min_updates: int  # fit updates before the prediction is used
 
     @property
     def window(self) -> int:
-        """Samples a signal must have seen before its first fit update."""
+        """Samples the signal must have seen before its first fit update."""
         return self.horizon_periods + self.order * self.tap_spacing_periods + 1
 
 
-def design(horizon_periods: int, tap_spacing_periods: int, order: int, memory_s: float, min_fit_s: float,
-           control_dt_s: float, ridge: float = 1e-6) -> PredictorDesign:
-    """The predictor of a scenario's figures; ValueError on figures it cannot use."""
-    if horizon_periods < 1 or tap_spacing_periods < 1 or order < 1:
-        raise ValueError("horizon, tap spacing and order must be at least 1")
+@dataclass(frozen=True)
+class PredictorDesign:
+    """The six signals' predictors (N_SIGNALS' order; None: that signal passes through unpredicted)."""
+
+    signals: tuple[SignalDesign | None, ...]
+
+
+def signal_design(horizon_s: float, tap_spacing_periods: int, order: int, memory_s: float, min_fit_s: float,
+                  control_dt_s: float, ridge: float = 1e-6) -> SignalDesign:
+    """One signal's predictor; ValueError on figures it cannot use.
+
+    A horizon between whole control periods predicts the increment to the next whole one and adds its share
+    (linear in between: the loop's lag is often a fraction of a period)."""
+    if not (horizon_s > 0.0 and math.isfinite(horizon_s)):
+        raise ValueError(f"the horizon must be > 0 s, got {horizon_s!r}")
+    if tap_spacing_periods < 1 or order < 1:
+        raise ValueError("tap spacing and order must be at least 1")
     if not (memory_s > 0.0 and math.isfinite(memory_s)) or not (min_fit_s >= 0.0 and math.isfinite(min_fit_s)):
         raise ValueError("memory must be > 0 s and min_fit >= 0 s")
+    periods = horizon_s / control_dt_s
+    m = max(1, int(math.ceil(periods - 1e-9)))
+    whole = abs(periods - m) <= 1e-9
     update_dt = tap_spacing_periods * control_dt_s
-    return PredictorDesign(horizon_periods, tap_spacing_periods, order, math.exp(-update_dt / memory_s), ridge,
-                           int(math.ceil(min_fit_s / update_dt)))
+    return SignalDesign(m, 1.0 if whole else periods / m, tap_spacing_periods, order, math.exp(-update_dt / memory_s),
+                        ridge, int(math.ceil(min_fit_s / update_dt)))
+
+
+def design(horizons_s: tuple[float, float, float], tap_spacing_periods: int, order: int, memory_s: float,
+           min_fit_s: float, control_dt_s: float, ridge: float = 1e-6) -> PredictorDesign:
+    """The deck's predictor: per axis (surge, heave, deck angle) a horizon for its position and its rate (0: that
+    axis unpredicted)."""
+    per_axis = [signal_design(h, tap_spacing_periods, order, memory_s, min_fit_s, control_dt_s, ridge) if h != 0.0
+                else None for h in horizons_s]
+    return PredictorDesign(tuple(per_axis) * 2)
 
 
 class SignalFit(NamedTuple):
@@ -72,7 +97,12 @@ class SignalFit(NamedTuple):
     updates: int
 
 
-def signal_start(d: PredictorDesign) -> SignalFit:
+UNPREDICTED = SignalFit((), (), (), (), 0, 0)
+
+
+def signal_start(d: SignalDesign | None) -> SignalFit:
+    if d is None:
+        return UNPREDICTED
     p = d.order
     return SignalFit((), (0.0,) * (p * (p + 1) // 2), (0.0,) * p, (0.0,) * p, 0, 0)
 
@@ -82,7 +112,7 @@ class PredictorState(NamedTuple):
 
 
 def initial_state(d: PredictorDesign) -> PredictorState:
-    return PredictorState((signal_start(d),) * N_SIGNALS)
+    return PredictorState(tuple(signal_start(sd) for sd in d.signals))
 
 
 def _taps(history: tuple[float, ...], end: int, spacing: int, order: int) -> list[float]:
@@ -124,8 +154,10 @@ def _solve(normal: tuple[float, ...], rhs: tuple[float, ...], p: int, ridge: flo
     return tuple(a)
 
 
-def signal_step(d: PredictorDesign, fit: SignalFit, x: float) -> tuple[SignalFit, float]:
-    """Take sample x (this period's measurement); return the fit and x's prediction `horizon` periods ahead."""
+def signal_step(d: SignalDesign | None, fit: SignalFit, x: float) -> tuple[SignalFit, float]:
+    """Take sample x (this period's measurement); return the fit and x's prediction a horizon ahead."""
+    if d is None:
+        return fit, x
     if not math.isfinite(x):
         return signal_start(d), x
     m, sp, p, window = d.horizon_periods, d.tap_spacing_periods, d.order, d.window
@@ -148,14 +180,14 @@ def signal_step(d: PredictorDesign, fit: SignalFit, x: float) -> tuple[SignalFit
     change = 0.0
     for i in range(p):
         change += coefficients[i] * taps[i]
-    return fit, x + change
+    return fit, x + d.horizon_fraction * change
 
 
 def step(d: PredictorDesign, state: PredictorState, deck: tuple[float, ...]) -> tuple[PredictorState, tuple[float, ...]]:
     """One control period: the six deck signals (N_SIGNALS' order) measured now, and their predictions."""
     fits, predicted = [], []
-    for fit, x in zip(state.signals, deck):
-        fit, y = signal_step(d, fit, x)
+    for sd, fit, x in zip(d.signals, state.signals, deck):
+        fit, y = signal_step(sd, fit, x)
         fits.append(fit)
         predicted.append(y)
     return PredictorState(tuple(fits)), tuple(predicted)

@@ -58,7 +58,8 @@ def compute(series: SessionSeries, scenario: Scenario, period_s: float) -> dict:
     out: dict = {
         "scenario": scenario.name,
         "swing_damping": scenario.controller.swing_damping,
-        "prediction": (f"{scenario.controller.prediction}, {1000.0 * scenario.controller.prediction_horizon_s:g} ms ahead"
+        "prediction": (f"{scenario.controller.prediction}, surge/heave/angle "
+                       + "/".join(f"{1000.0 * h:g}" for h in scenario.controller.prediction_horizon_s) + " ms ahead"
                        if scenario.controller.prediction != "off" else "off"),
         "duration_s": float(t[-1] + (t[1] - t[0])) if len(t) > 1 else 0.0,
         "pendulum_period_s": period_s,

@@ -227,6 +227,9 @@ def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:
         raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
 
 
+MAX_PREDICTION_HORIZON_S = 0.5  # a horizon beyond the loop's lag and any MRU's delay: a typo, not a design
+
+
 def predictor_design(loaded: LoadedScenario, rig: Rig) -> prediction.PredictorDesign | None:
     """The scenario's deck-motion predictor (None: controller.prediction = "off"); its timing on the control grid."""
     c = loaded.scenario.controller
@@ -242,7 +245,11 @@ def predictor_design(loaded: LoadedScenario, rig: Rig) -> prediction.PredictorDe
                               f"periods ({dt} s): the predictor runs once per control period")
         return int(n)
 
-    return prediction.design(periods("prediction_horizon_s"), periods("prediction_tap_spacing_s"), c.prediction_order,
+    for axis, h in zip(("surge", "heave", "deck angle"), c.prediction_horizon_s):
+        if not (math.isfinite(h) and 0.0 <= h <= MAX_PREDICTION_HORIZON_S):
+            raise ConfigError(loaded.source, "controller.prediction_horizon_s", f"the {axis}'s horizon {h!r} s is "
+                              f"outside [0, {MAX_PREDICTION_HORIZON_S}] s")
+    return prediction.design(c.prediction_horizon_s, periods("prediction_tap_spacing_s"), c.prediction_order,
                              c.prediction_memory_s, c.prediction_min_fit_s, dt)
 
 

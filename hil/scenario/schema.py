@@ -96,7 +96,8 @@ class ControllerSpec:
     # or "ar", a linear predictor fitted online from the motion measured so far. The horizon leads the valves' and
     # cylinders' lag plus the motion source's delay (an MRU's latency and output hold); timing: whole control periods.
     prediction: Literal["off", "ar"] = "off"
-    prediction_horizon_s: float = field(default=0.005, metadata={"min": 0.0, "max": 0.5})
+    # Per axis (surge, heave, deck angle; each for its position and rate), s ahead; 0: that axis unpredicted.
+    prediction_horizon_s: tuple[float, float, float] = (0.005, 0.005, 0.005)
     prediction_tap_spacing_s: float = field(default=0.025, metadata={"min": 0.0, "max": 1.0})  # the decimated window
     prediction_order: int = field(default=6, metadata={"min": 1, "max": 16})  # taps per signal
     prediction_memory_s: float = field(default=20.0, metadata={"min": 0.1, "max": 3600.0})  # the fit's forgetting
