@@ -87,12 +87,16 @@ def test_lockstep_is_deterministic_and_equals_hil_sim(tmp_path):
     assert set(status["lost"]) == {0} and set(status["dropped"]) == {0}
 
 
-@pytest.mark.parametrize("scenario", ["paper-c-pitch-surge", "paper-c-pitch-mru-mid-grade"])
-def test_lockstep_plays_a_pitching_surging_deck_as_hil_sim(tmp_path, scenario):
+@pytest.mark.parametrize("scenario, extra", [
+    ("paper-c-pitch-surge", []), ("paper-c-pitch-mru-mid-grade", []),
+    ("paper-c-pitch-mru-mid-grade", ["--set", "controller.prediction='ar'", "--set", "controller.prediction_min_fit_s=0.5",
+                                     "--set", "controller.prediction_horizon_s=[0.005, 0.0025, 0.0125]"]),  # predicted
+])
+def test_lockstep_plays_a_pitching_surging_deck_as_hil_sim(tmp_path, scenario, extra):
     """The deck's whole in-plane motion through the services (platform/state carries the pose, the adapter's plant
-    feels it, the controller measures it from the legs or from the adapter's MRU on plant/measurement): the same
-    numbers as `hil sim`'s compiled loop."""
-    short = ["--set", "duration_s=2.0"]
+    feels it, the controller measures it from the legs or from the adapter's MRU on plant/measurement, and predicts
+    it): the same numbers as `hil sim`'s compiled loop."""
+    short = ["--set", "duration_s=2.0", *extra]
     code, out, err = run_hil("run", scenario, "--mode", "lockstep", "--out", str(tmp_path / "run.mcap"), *short)
     assert code == 0, out + err
     code, out, err = run_hil("sim", scenario, "--out", str(tmp_path / "sim.mcap"), "--quiet", *short)
