@@ -160,3 +160,17 @@ def test_bad_prediction_input_is_one_line_naming_the_key(overrides, key):
         build(load_scenario("vessel-head", ["duration_s=1", *overrides]))
     text = str(info.value)
     assert key in text and "\n" not in text
+
+
+def test_review_compares_a_recordings_scenario_with_prediction_off_and_on(tmp_path, capsys):
+    """`hil review --compare-prediction`: the recording's scenario played again off (its own numbers) and on."""
+    from hil.cli.main import main
+    from hil.sim.session import simulate
+
+    simulate(load_scenario("paper-c-pitch-mru-mid-grade", ["duration_s=10.5"]), tmp_path / "r.mcap")
+    assert main(["review", str(tmp_path / "r.mcap"), "--compare-prediction", "--quiet", "--out-dir",
+                 str(tmp_path / "review")]) == 0
+    rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines()
+            if line.startswith("C_motion_efficiency ")}
+    recorded, off, on = (float(v) for v in rows["C_motion_efficiency"][-3:])
+    assert recorded == off != on

@@ -33,6 +33,12 @@ def cmd_sim(args) -> int:
     from hil.sim.session import progress_bar, simulate, write_metrics_json
 
     loaded = load_scenario(args.scenario, args.set + ([f"transport.delay_s={args.delay_s}"] if args.delay_s is not None else []))
+    if args.compare_prediction:  # the deck predictor off and on, metrics only (hil.sim.prediction_compare)
+        from hil.sim import prediction_compare
+
+        print(f"{loaded.scenario.name}: prediction off and on, metrics only")
+        print(prediction_compare.format_comparison(prediction_compare.compare(loaded)))
+        return 0
     out = None if args.no_record else Path(args.out or f"out/{loaded.scenario.name}.mcap")
     bar, progress = (None, None) if args.quiet else progress_bar(loaded.scenario.duration_s)
     outcome = simulate(loaded, out, progress)
@@ -95,6 +101,11 @@ def cmd_review(args) -> int:
     for s in result.sessions:
         print(f"== {s.path}" + (" (truncated)" if s.truncated else ""))
         print(metrics_mod.format_table(s.metrics))
+        if args.compare_prediction:  # its scenario played again with the deck predictor off and on
+            from hil.sim import prediction_compare
+
+            runs = prediction_compare.compare(prediction_compare.recorded_scenario(s.path))
+            print(prediction_compare.format_comparison(runs, s.metrics))
     print(f"wrote {result.metrics_json}")
     for path in [*result.figures.values(), *result.rrd_files] + ([result.html] if result.html else []):
         print(f"wrote {path}")
@@ -278,6 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delay-s", type=float, default=None, help="model a controller->plant transport delay (s)")
     p.add_argument("--no-record", action="store_true", help="metrics only, no MCAP (for sweeps)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--compare-prediction", action="store_true",
+                   help="play the scenario with the deck predictor off and on (controller.prediction), metrics only, "
+                        "and print their motion metrics side by side")
     p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
@@ -298,6 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-damaged", action="store_true",
                    help=f"review what verified of a damaged recording, every loss stated (else: exit {DAMAGED_EXIT}, "
                         "nothing written)")
+    p.add_argument("--compare-prediction", action="store_true",
+                   help="also play each recording's scenario again with the deck predictor off and on "
+                        "(controller.prediction, docs/prediction.md) and print their motion metrics beside its own")
     p.set_defaults(func=cmd_review)
 
     p = sub.add_parser("recover", help="rewrite a torn MCAP (e.g. after kill -9) as a complete file")
