@@ -13,7 +13,7 @@ the signal's increments, fitted by exponentially weighted least squares with a s
 m the horizon and d the tap spacing in control periods (the taps are a decimated window: a sea's components lie far
 below the control rate). Predicting the increment, not the value, makes the predictor pass a still or statically
 offset deck through as it is; a sum of k sines is predicted exactly by 2k taps (its increments span a 2k-dimensional
-space), a sea's narrow band nearly so. The fit is updated every d periods on the pair (target x[n] - x[n - m], the
+space), a sea's narrow band nearly so. The fit is updated every d periods (the six signals in turn) on the pair (target x[n] - x[n - m], the
 taps m periods before), the normal equations solved by Cholesky; until `min_fit_s` of fitted data the predictor
 passes the measurement through unpredicted (so it never predicts from a model it has not fitted: no NaN at the
 start). A non-finite sample starts that signal's fit over.
@@ -23,6 +23,7 @@ on the same numbers, so `hil sim`'s compiled loop, its Python loop and the locks
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -42,6 +43,7 @@ class SignalDesign:
     forgetting: float  # per fit update: the weight old pairs keep (exp(-d dt / memory))
     ridge: float  # relative to the mean diagonal of the normal matrix: conditions near-collinear taps
     min_updates: int  # fit updates before the prediction is used
+    phase: int = 0  # the fit updates when (samples + phase) % spacing == 0: the six signals take turns, not one burst
 
     @property
     def window(self) -> int:
@@ -80,9 +82,12 @@ def design(horizons_s: tuple[float, float, float], tap_spacing_periods: int, ord
            min_fit_s: float, control_dt_s: float, ridge: float = 1e-6) -> PredictorDesign:
     """The deck's predictor: per axis (surge, heave, deck angle) a horizon for its position and its rate (0: that
     axis unpredicted)."""
-    per_axis = [signal_design(h, tap_spacing_periods, order, memory_s, min_fit_s, control_dt_s, ridge) if h != 0.0
-                else None for h in horizons_s]
-    return PredictorDesign(tuple(per_axis) * 2)
+    signals = []
+    for i in range(N_SIGNALS):
+        h = horizons_s[i % 3]
+        sd = signal_design(h, tap_spacing_periods, order, memory_s, min_fit_s, control_dt_s, ridge) if h != 0.0 else None
+        signals.append(None if sd is None else dataclasses.replace(sd, phase=i % tap_spacing_periods))
+    return PredictorDesign(tuple(signals))
 
 
 class SignalFit(NamedTuple):
@@ -165,7 +170,7 @@ def signal_step(d: SignalDesign | None, fit: SignalFit, x: float) -> tuple[Signa
     samples = fit.samples + 1
     normal, rhs, coefficients, updates = fit.normal, fit.rhs, fit.coefficients, fit.updates
     last = len(history) - 1
-    if len(history) == window and samples % sp == 0:
+    if len(history) == window and (samples + d.phase) % sp == 0:
         phi = _taps(history, last - m, sp, p)
         target = history[last] - history[last - m]
         lam = d.forgetting
