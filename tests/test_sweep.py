@@ -152,7 +152,7 @@ def test_a_cell_plays_as_hil_sim_does(serial):
     row = pq.read_table(serial / "results.parquet").to_pylist()[3]  # amplitude 0.1, kp 8, seed 2
     loaded = load_scenario("paper-c", ["duration_s=12", "platform.amplitude_m=0.1", "controller.kp_per_s=8", "seed=2"])
     metrics = simulate(loaded, None).metrics
-    assert all(row[k] == v for k, v in metrics.items() if k not in ("scenario", "swing_damping")), (row, metrics)
+    assert all(row[k] == v for k, v in metrics.items() if k not in ("scenario", "swing_damping", "prediction")), (row, metrics)
 
 
 def test_the_local_pool_gives_the_serial_results_bit_for_bit(serial, tmp_path):

@@ -112,7 +112,7 @@ def run_cell(task: Task) -> dict:
         out = Path(task.record_to) if task.record_to else None
         outcome = simulate(loaded, out)
         row["status"] = "ok"
-        row.update({k: v for k, v in outcome.metrics.items() if k not in ("scenario", "swing_damping")})  # in config
+        row.update({k: v for k, v in outcome.metrics.items() if k not in ("scenario", "swing_damping", "prediction")})  # in config
         if out is not None:
             row["recording"] = str(out)
     except Exception as exc:  # recorded as a failed row; a resumed sweep runs it again
