@@ -14,6 +14,7 @@ recording/collection and the rest (platform states, truth). Then the controller 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import tempfile
@@ -109,6 +110,28 @@ def compiled_controller_step_us(n: int = 200_000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def prediction_step_us(repeat: int = 5, periods: int = 2000) -> tuple[float, float]:
+    """The deck predictor's step (crane_controller.prediction, six signals, the scenario defaults) per control
+    period: the median over the periods (most update no fit) and the worst period's median (two fits update)."""
+    from crane_controller import prediction
+
+    d = prediction.design((0.005, 0.005, 0.005), 5, 6, 20.0, 2.0, 0.005)
+    state = prediction.initial_state(d)
+    decks = [tuple(0.02 * math.sin(0.0125 * k + i) for i in range(6)) for k in range(periods + 1000)]
+    for deck in decks[:1000]:  # fitted: every signal predicts
+        state, _ = prediction.step(d, state, deck)
+    per_period = [[] for _ in range(periods)]
+    for _ in range(repeat):
+        st = state
+        for k, deck in enumerate(decks[1000:]):
+            t0 = time.perf_counter()
+            st, _ = prediction.step(d, st, deck)
+            per_period[k].append(time.perf_counter() - t0)
+    medians = [statistics.median(ts) for ts in per_period]
+    by_phase = [statistics.median(medians[i::5]) for i in range(5)]  # the fits update in turn, every 5th period
+    return statistics.median(medians) * 1e6, max(by_phase) * 1e6
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
@@ -140,6 +163,9 @@ def main(argv=None) -> int:
                   f"truth) {rest:.3f}")
     print(f"  controller step             {controller_step_us():6.1f} us median (target <= 20 us); compiled "
           f"{compiled_controller_step_us():.2f} us")
+    typical_us, worst_us = prediction_step_us()
+    print(f"  deck predictor step         {typical_us:6.1f} us median per period, {worst_us:.1f} us on a period whose "
+          "fits update (six signals, Python)")
     print(f"  load average at the end {os.getloadavg()[0]:.2f} (2 cores shared: other work moves these figures)")
     return 0
 
