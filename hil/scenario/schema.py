@@ -93,8 +93,8 @@ class ControllerSpec:
     swing_free_lag_compensation: bool = True  # swing-free velocity reference inverts the nominal tracking loop
     friction_compensation: bool = True  # valve feed-forward supplies the oil the nominal friction pressure change needs
     # The deck's pose and rates predicted a horizon ahead (crane_controller/prediction.py, docs/prediction.md): "off",
-    # or "ar", a linear predictor fitted online from the motion measured so far. The horizon leads the valves' and
-    # cylinders' lag plus the motion source's delay (an MRU's latency and output hold); timing: whole control periods.
+    # or "ar", a linear predictor fitted online from the motion measured so far. The horizon leads the motion source's
+    # delay (an MRU's latency and output hold) and any lag of the loop; the tap spacing is whole control periods.
     prediction: Literal["off", "ar"] = "off"
     # Per axis (surge, heave, deck angle; each for its position and rate), s ahead; 0: that axis unpredicted.
     prediction_horizon_s: tuple[float, float, float] = (0.005, 0.005, 0.005)
