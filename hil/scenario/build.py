@@ -15,6 +15,7 @@ from crane_controller import (
     plan_move,
     workspace,
 )
+from crane_controller import prediction
 from crane_controller.actuator import JointPidGains
 from crane_controller.target_follow import FollowParams
 from crane_controller.estimator import EstimatorGains
@@ -65,6 +66,7 @@ class SessionSetup:
     schedule: MotionSchedule | None = None  # the base profile and the scenario's inject/stop events
     mru: MruParams | None = None  # platform.motion_source = "mru": the preset at the rig's scale
     target: TargetSetup | None = None  # ship to ship: the second platform, its followed point (target/state)
+    predictor: prediction.PredictorDesign | None = None  # controller.prediction = "ar": the deck's predictor
 
     @property
     def envelope(self) -> pm.Envelope:
@@ -218,6 +220,7 @@ def build(loaded: LoadedScenario) -> SessionSetup:
         inverse_kinematics(rig, t.end_m, sc.plant.initial_q3_m, loaded.source)  # the end must be reachable too
     ctrl = controller_params(sc, rig)
     return SessionSetup(mru=mru_params(loaded, rig), target=target_setup(loaded, rig),
+                        predictor=predictor_design(loaded, rig),
         loaded=loaded, rig=rig, plant=plant, plant_packed=plant.packed(), controller=ctrl,
         platform_geometry=geometry, profile=profile, move=plan_move(ctrl, move),
         initial_q=(q[0], q[1], q[2], math.radians(sc.plant.initial_q4_deg)), schedule=schedule,
@@ -259,6 +262,32 @@ def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:
                               rig.geometry.base_offset_m)
     except mru.MruTimingError as exc:
         raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
+
+
+MAX_PREDICTION_HORIZON_S = 0.5  # a horizon beyond the loop's lag and any MRU's delay: a typo, not a design
+
+
+def predictor_design(loaded: LoadedScenario, rig: Rig) -> prediction.PredictorDesign | None:
+    """The scenario's deck-motion predictor (None: controller.prediction = "off"); its timing on the control grid."""
+    c = loaded.scenario.controller
+    if c.prediction == "off":
+        return None
+    dt = 1.0 / rig.timing.control_rate_hz
+
+    def periods(key: str) -> int:
+        value = getattr(c, key)
+        n = round(value / dt)
+        if n < 1 or abs(n * dt - value) > 1e-9:
+            raise ConfigError(loaded.source, f"controller.{key}", f"{value} s is not a whole number (>= 1) of control "
+                              f"periods ({dt} s): the predictor runs once per control period")
+        return int(n)
+
+    for axis, h in zip(("surge", "heave", "deck angle"), c.prediction_horizon_s):
+        if not (math.isfinite(h) and 0.0 <= h <= MAX_PREDICTION_HORIZON_S):
+            raise ConfigError(loaded.source, "controller.prediction_horizon_s", f"the {axis}'s horizon {h!r} s is "
+                              f"outside [0, {MAX_PREDICTION_HORIZON_S}] s")
+    return prediction.design(c.prediction_horizon_s, periods("prediction_tap_spacing_s"), c.prediction_order,
+                             c.prediction_memory_s, c.prediction_min_fit_s, dt)
 
 
 def controller_design(setup: SessionSetup):

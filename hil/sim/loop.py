@@ -17,6 +17,7 @@ import numpy as np
 
 import crane_controller as cc
 import platform_motion as pm
+from crane_controller import prediction
 from crane_controller.controller import ControllerOutput, step_on
 from crane_controller.target_follow import TRACK_START, follow
 from hil.config import ConfigError
@@ -250,6 +251,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
     target = setup.target  # ship to ship: the second platform, at the platform's instants
     track = TRACK_START
     tgt = pm.platform_state_at(target.profile, target.geometry, 0.0) if target is not None else None
+    predictor = setup.predictor
+    predicted = prediction.initial_state(predictor) if predictor is not None else None
     for k in range(n_periods):
         t = k * dt_c
         plat_next = pm.platform_state_at(setup.profile, geometry, t + dt_c)
@@ -259,6 +262,8 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
                             plat.leg_lengths_m, tilt, deck_truth(plat))
         t1 = perf()
         inputs = controller_inputs(setup, k, t, meas, plat.heave_rate_mps, plat.heave_accel_mps2, deck_feed(plat))
+        if predictor is not None:  # the deck a horizon ahead, from what was measured so far
+            predicted, inputs = prediction.predict_inputs(predictor, predicted, inputs)
         if k in setpoints:  # a scenario's setpoint: the same tick as the controller service
             ctrl, _move = apply_setpoint(ctrl, t, setpoints[k].target_m, setpoints[k].move_duration_s)
         move = ctrl.move
