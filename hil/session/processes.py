@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil.session.heartbeat import heartbeat_of
-from hil.session.scheduling import FEED_PRIORITY, RT_PRIORITY, default_cpus, rt_flags
+from hil.session.scheduling import EMULATOR_PRIORITY, FEED_PRIORITY, default_cpus, rt_flags
 
 # How the services reach each other: "router" (all clients of it), "peer" (plant and controller
 # also linked directly, peer to peer: the lowest-latency path for the loop) or "mesh" (every
@@ -165,8 +165,10 @@ def start_emulator(scenario: str, overrides: list[str], signing_key: str | None,
 
 
 def rt_emulator(pid: int) -> str:
-    """--rt-priority: the emulator is the plant, so SCHED_FIFO on the plant adapter's CPU (the controller's
-    CPU stays its own, as rt_args arranges), for every thread of the process."""
+    """--rt-priority: the emulator stands in for the rig's own hardware, so it gets the plant adapter's CPU (the
+    controller's stays its own, as rt_args arranges) one notch below the loop, for every thread: the adapter's
+    receive of a measurement preempts the emulator's plant integration and its MAVLink sends instead of
+    waiting for them."""
     cpu = sorted(os.sched_getaffinity(0))[-1]
     refused = ""
     for task in Path(f"/proc/{pid}/task").iterdir():
@@ -174,7 +176,7 @@ def rt_emulator(pid: int) -> str:
             os.sched_setaffinity(int(task.name), {cpu})
         except OSError as exc:
             refused = f"; CPU pinning refused: {exc}"
-    return f"{fifo_all_threads(pid, RT_PRIORITY)}, CPU {cpu}{refused}"
+    return f"{fifo_all_threads(pid, EMULATOR_PRIORITY)}, CPU {cpu}{refused}"
 
 
 def hardware_args(backend: str, name: str, rig: str | None, platform_rig: str | None,

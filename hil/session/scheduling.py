@@ -14,6 +14,7 @@ from __future__ import annotations
 
 RT_PRIORITY = 50  # SCHED_FIFO priority of the loop's services, plant adapter and controller
 FEED_PRIORITY = RT_PRIORITY - 5  # the platform generator, hil run's router, a service's housekeeping threads
+EMULATOR_PRIORITY = RT_PRIORITY - 1  # hil rig-emulator beside the adapter: hardware's stand-in, below the loop
 RECORDER_PRIORITY = RT_PRIORITY - 10
 AUTO_CPU = "auto"  # --cpu auto: the service picks by default_cpus() from its own host's CPUs
 HOUSEKEEPING_THREADS = frozenset({"health"})  # Python thread names that never carry the loop's work
