@@ -12,10 +12,12 @@ from hil.review.series import load_session
 from hil.scenario.schema import LoadedScenario
 from hil.sim.session import simulate
 
-# What prediction is for: the motion metric, the MRU's ceiling and the residual against it, the payload's swing.
+# What prediction is for: the motion metric, the MRU's ceiling and the residual against it, ship to ship's
+# relative error (a ship-to-ship scenario only), the payload's swing.
 COMPARED = ("C_motion_efficiency", "C_motion_efficiency_horizontal", "C_motion_efficiency_vertical",
             "C_motion_residual_horizontal_mm", "C_motion_residual_vertical_mm", "C_mru_ceiling",
-            "C_mru_residual_over_ceiling", "C_q4_rms_deg")
+            "C_mru_residual_over_ceiling", "S2S_relative_motion_rms_mm", "S2S_relative_error_rms_mm",
+            "S2S_error_over_motion", "C_q4_rms_deg")
 MODES = ("off", "ar")
 
 
