@@ -76,6 +76,16 @@ def test_cells_are_grid_order_with_seeds_innermost():
     assert len({c.key for c in grid}) == len(grid) == 8
 
 
+def test_seeds_give_a_ship_to_ship_sweep_two_independent_seas():
+    from hil.sweep.run import plan
+
+    tasks, keys = plan(from_command_line("ship-to-ship", [], 2, []), Path("unused"), record=False)
+    assert keys == ("seed", "platform.spec.seed", "target.spec.seed")
+    seeds = [{o.split("=")[0]: o.split("=")[1] for o in t.overrides if "seed" in o} for t in tasks]
+    assert seeds == [{"seed": "1", "platform.spec.seed": "1", "target.spec.seed": "11"},
+                     {"seed": "2", "platform.spec.seed": "2", "target.spec.seed": "12"}]
+
+
 # --- the check before anything runs ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("args, says", [

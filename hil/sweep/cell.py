@@ -30,8 +30,13 @@ class Task:
     record_to: str = ""  # an MCAP path (--record), else metrics only
 
 
+# Seed i sets each seed key to i plus its offset: the second vessel's sea (ship to ship) must not be the crane's own.
+SEED_OFFSETS = {"target.spec.seed": 10}
+
+
 def cell_overrides(point, seed: int, seed_keys: tuple[str, ...]) -> list[str]:
-    return [f"{k}={toml_value(v)}" for k, v in point] + ([f"{k}={seed}" for k in seed_keys] if seed else [])
+    return [f"{k}={toml_value(v)}" for k, v in point] + (
+        [f"{k}={seed + SEED_OFFSETS.get(k, 0)}" for k in seed_keys] if seed else [])
 
 
 def flat_config(plain, prefix: str = "config") -> dict:

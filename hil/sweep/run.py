@@ -49,7 +49,9 @@ def seed_keys(spec: SweepSpec) -> tuple[str, ...]:
     base = load_scenario(spec.scenario, list(spec.sets))
     sea = base.scenario.platform.profile == "spec" and base.scenario.platform.spec is not None \
         and base.scenario.platform.spec.kind in SEA_KINDS
-    keys = ("seed", "platform.spec.seed") if sea else ("seed",)
+    target = base.scenario.target
+    target_sea = target is not None and target.spec is not None and target.spec.kind in SEA_KINDS
+    keys = ("seed",) + (("platform.spec.seed",) if sea else ()) + (("target.spec.seed",) if target_sea else ())
     if spec.seeds:
         clash = [a.key for a in spec.axes if a.key in keys]
         if clash:

@@ -6,7 +6,9 @@ are added to the file's (a --grid of a key the file sweeps replaces that axis).
 
 Seeds: seed i (1..N) sets the scenario's `seed` (sensor noise) and, where the scenario's platform plays
 a random sea (`[platform.spec]` kind jonswap or pm), the sea's phases `platform.spec.seed` too, so
-each seed is another realisation of the same sea state. A grid over either key conflicts with --seeds.
+each seed is another realisation of the same sea state; a ship-to-ship scenario's second vessel on a random sea
+gets `target.spec.seed` = i + 10 (its own realisation, never the crane's). A grid over any of these keys
+conflicts with --seeds.
 """
 from __future__ import annotations
 
