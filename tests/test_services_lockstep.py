@@ -39,10 +39,23 @@ class Runner(HilProcess):
         super().__init__("run", *args)
 
 
-def run_hil(*args: str, timeout_s: float = 40.0) -> tuple[int, str, str]:
-    proc = subprocess.run([sys.executable, "-m", "hil.cli.main", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout_s)
-    return proc.returncode, proc.stdout, proc.stderr
+def run_hil(*args: str, timeout_s: float = 120.0) -> tuple[int, str, str]:
+    """`hil` to its end. The limit is for a hang, not for speed (a 3 s lockstep session took 47 s on a host
+    loaded by real-time benchmarks); past it the runner gets SIGINT first, so that it stops its services and
+    router (each in a session of its own: a SIGKILL of the runner alone would leave them running)."""
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+        raise
+    return proc.returncode, out, err
 
 
 def same(a: np.ndarray, b: np.ndarray) -> bool:
