@@ -221,31 +221,26 @@ def run(svc: Service) -> None:
             inputs.put(("measurement", header.seq), (msg, r.payload))
         svc.count("seq_gaps", gaps["measurement"].gaps(header.boot, header.seq))  # bookkeeping after the answer
 
-    def on_platform(r) -> None:
-        try:
-            msg = codec.platform_in(r.payload, PLATFORM_STREAM)
-        except codec.BadInput as exc:  # the last good one stands (lockstep: the tick waits, then alarms)
-            svc.refuse(PLATFORM_STREAM, str(exc))
-            return
-        svc.count("seq_gaps", gaps["platform"].gaps(msg.header.boot, msg.header.seq))
-        if svc.time_mode == "lockstep":
-            inputs.put(("platform", msg.header.seq), msg)
-        else:
-            latest["platform"] = msg
-            latest[int(round(msg.header.t / svc.period_s))] = msg
+    def state_input(key: str, stream: str, decode, newest: dict):
+        """platform/state or target/state: a bad one is refused and the last good one stands (lockstep: the tick
+        waits, then alarms; a target goes stale, crane_controller.target_follow); a good one is the tick's input
+        (lockstep) or the newest, by tick (real time)."""
+        def on_state(r) -> None:
+            try:
+                msg = decode(r.payload, stream)
+            except codec.BadInput as exc:
+                svc.refuse(stream, str(exc))
+                return
+            svc.count("seq_gaps", gaps[key].gaps(msg.header.boot, msg.header.seq))
+            if svc.time_mode == "lockstep":
+                inputs.put((key, msg.header.seq), msg)
+            else:
+                newest[key] = msg
+                newest[int(round(msg.header.t / svc.period_s))] = msg
+        return on_state
 
-    def on_target(r) -> None:
-        try:
-            msg = target_in(r.payload)
-        except codec.BadInput as exc:  # the last good one stands, and goes stale (crane_controller.target_follow)
-            svc.refuse(TARGET_STREAM, str(exc))
-            return
-        svc.count("seq_gaps", gaps["target"].gaps(msg.header.boot, msg.header.seq))
-        if svc.time_mode == "lockstep":
-            inputs.put(("target", msg.header.seq), msg)
-        else:
-            latest_target["target"] = msg
-            latest_target[int(round(msg.header.t / svc.period_s))] = msg
+    on_platform = state_input("platform", PLATFORM_STREAM, codec.platform_in, latest)
+    on_target = state_input("target", TARGET_STREAM, target_in, latest_target)
 
     def on_target_gone(_key: str) -> None:
         ctl.target_alive = False  # its states stop: the ticks go on without them, and the last one goes stale
@@ -281,10 +276,10 @@ def run(svc: Service) -> None:
         real_time(svc, box, ctl, latest)
 
 
-def target_in(payload) -> PlatformState:
+def target_in(payload, stream: str = TARGET_STREAM) -> PlatformState:
     """A target/state as the controller takes it: a platform state of that stream (codec.platform_in) with its whole
     pose, velocity and acceleration (the followed point needs them); codec.BadInput naming what is wrong otherwise."""
-    msg = codec.platform_in(payload, TARGET_STREAM)
+    msg = codec.platform_in(payload, stream)
     if len(msg.position) != 3 or len(msg.orientation_rpy) != 3 or len(msg.velocity) != 6 or len(msg.acceleration) != 6:
         raise codec.BadInput("a target/state needs its pose, velocity and acceleration (3, 3, 6, 6 values)")
     return msg

@@ -116,15 +116,8 @@ def fig11(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] |
         axes[1].plot(t, 1e3 * horizontal, color=color, lw=0.9, ls="--", label=f"... horizontal, {names[id(s)]}")
         axes[2].plot(t, np.degrees(s.series.q[:, 3]), color="black" if len(sessions) == 1 else color, lw=1.1,
                      label=f"q4, {names[id(s)]}")
-    axes[0].set_ylabel("vertical [m]")
-    axes[1].set_ylabel("tool error in W [mm]")
-    axes[2].set_ylabel("pendulum angle q4 [deg]")
-    axes[2].set_xlabel("session time [s]" + _mark_session(axes, sessions))
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[0].set_title("Fig. 11: tracking with heave motion, global frame")
-    return _save(fig, path)
+    return _finish_w_frame(fig, axes, sessions, path, "vertical [m]", "tool error in W [mm]",
+                           "Fig. 11: tracking with heave motion, global frame")
 
 
 def ship_to_ship(sessions: Sequence[ReviewSession], path: Path, names: dict[int, str] | None = None) -> Path:
@@ -143,14 +136,21 @@ def ship_to_ship(sessions: Sequence[ReviewSession], path: Path, names: dict[int,
             axes[1].plot(t, 1e3 * error[:, i], color=color, lw=1.0, ls=ls, label=f"{axis}, {names[id(s)]}")
         axes[2].plot(t, np.degrees(sr.q[:, 3]), color="black" if len(sessions) == 1 else color, lw=1.1,
                      label=f"q4, {names[id(s)]}")
-    axes[0].set_ylabel("target relative to crane [mm]")
-    axes[1].set_ylabel("tool - target in W [mm]")
+    return _finish_w_frame(fig, axes, sessions, path, "target relative to crane [mm]", "tool - target in W [mm]",
+                           "Ship to ship: relative motion and the tool's residual, global frame")
+
+
+def _finish_w_frame(fig, axes, sessions: Sequence[ReviewSession], path: Path, top_label: str, middle_label: str,
+                    title: str) -> Path:
+    """The three stacked W-frame axes of fig11 and ship_to_ship: labels (q4 at the bottom), session marks, legends."""
+    axes[0].set_ylabel(top_label)
+    axes[1].set_ylabel(middle_label)
     axes[2].set_ylabel("pendulum angle q4 [deg]")
     axes[2].set_xlabel("session time [s]" + _mark_session(axes, sessions))
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
-    axes[0].set_title("Ship to ship: relative motion and the tool's residual, global frame")
+    axes[0].set_title(title)
     return _save(fig, path)
 
 
