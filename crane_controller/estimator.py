@@ -35,7 +35,7 @@ the learning needs.
 """
 from __future__ import annotations
 
-from math import atan2, cos, sin
+from math import atan2, cos, exp, sin
 from typing import NamedTuple
 
 from .model import GRAVITY_MPS2, PayloadModel
@@ -64,6 +64,8 @@ class PendulumEstimate(NamedTuple):
     gyro_slow_radps: float = 0.0  # the raw gyro through a 1 s first-order average
     learnt_s: float = 0.0  # still time the biases have been learnt over (all still phases)
     aligned: bool = False  # biases learnt for align_s, or a swing seen: fit to damp on
+    still_gyro_radps: float = 0.0  # the raw gyro's mean over the current still phase
+    still_force_mps2: float = 0.0  # f_t - k a_P1's mean over the current still phase
 
 
 ESTIMATE_UNSTARTED = PendulumEstimate(0.0, 0.0, 0.0, False)
@@ -91,7 +93,7 @@ def estimate_step(
         q4 = atan2(f_tangential_mps2 / k, f_radial_mps2)
         # Every field given (numba types a NamedTuple by the fields passed); rate: bias not yet known.
         return PendulumEstimate(q4, gyro_radps, 0.0, True, 0.0, 0.0, gyro_radps, gyro_radps, 0.0,
-                                gains.align_s <= 0.0)
+                                gains.align_s <= 0.0, 0.0, 0.0)
     rate = gyro_radps - est.gyro_bias_radps
     # Trapezoid: the newest sample alone would leave the angle half a sample behind the swing.
     q4 = est.q4_rad + 0.5 * (rate + est.rate_radps) * dt_s
@@ -108,9 +110,23 @@ def estimate_step(
     swinging = abs(rate_avg - gyro_slow)
     quiet = swinging < gains.still_rate_radps and abs(a1) < gains.still_accel_mps2
     still = est.still_s + dt_s if quiet else 0.0
+    # The phase's means, kept from its first quiet sample: what it measures once it has proven still.
+    gyro_mean = est.still_gyro_radps + dt_s / still * (gyro_radps - est.still_gyro_radps) if quiet else 0.0
+    force_mean = est.still_force_mps2 + dt_s / still * (f_tangential_mps2 - k * a1 - est.still_force_mps2) \
+        if quiet else 0.0
     learnt = est.learnt_s
-    aligned = est.aligned or swinging > gains.swing_seen_radps or learnt >= gains.align_s
-    if still >= gains.still_for_s:
+    # learnt counts the proving windows: align_s of learning beyond the first one.
+    aligned = est.aligned or swinging > gains.swing_seen_radps or learnt >= gains.still_for_s + gains.align_s
+    if still >= gains.still_for_s and est.still_s < gains.still_for_s:
+        # The phase has just proven still: its whole window is the measurement, weighted by its length. Its
+        # last sample alone would not do: a phase may end a sample later, and one sample of a pendulum on a
+        # jittering tool (an MRU's noise fed forward) reads its swing, not its bias (docs/prediction.md).
+        learnt += still
+        window = still / learnt  # the running mean's weight of the window, until the filters' own is larger
+        accel_bias += max(1.0 - exp(-gains.accel_bias_per_s * still), window) * (force_mean - accel_bias)
+        gyro_bias += max(1.0 - exp(-gains.gyro_bias_still_per_s * still), window) * (gyro_mean - gyro_bias)
+        q4 += gains.accel_bias_per_s * dt_s * (-atan2(a1, g_eff) - q4)
+    elif still >= gains.still_for_s:
         learnt += dt_s
         mean_gain = dt_s / learnt  # the running mean's gain, until the filter's own rate is larger
         accel_bias += max(gains.accel_bias_per_s * dt_s, mean_gain) * (f_tangential_mps2 - k * a1 - accel_bias)
@@ -118,7 +134,8 @@ def estimate_step(
         q4 += gains.accel_bias_per_s * dt_s * (-atan2(a1, g_eff) - q4)
     h = k * g_eff * c
     if abs(h) < 1e-3:  # near horizontal the tangential force says nothing of the angle
-        return PendulumEstimate(q4, rate, gyro_bias, True, accel_bias, still, rate_avg, gyro_slow, learnt, aligned)
+        return PendulumEstimate(q4, rate, gyro_bias, True, accel_bias, still, rate_avg, gyro_slow, learnt, aligned,
+                                gyro_mean, force_mean)
     correction = (f_tangential_mps2 - accel_bias - predicted) / h
     return PendulumEstimate(
         q4 + gains.angle_per_s * dt_s * correction,
@@ -131,4 +148,6 @@ def estimate_step(
         gyro_slow,
         learnt,
         aligned,
+        gyro_mean,
+        force_mean,
     )

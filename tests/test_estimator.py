@@ -201,14 +201,63 @@ def test_a_swinging_pendulum_teaches_no_gyro_bias(q0_deg):
 
 def test_the_biases_start_as_the_running_mean_of_the_still_time():
     """Right after the still judgement, each bias is the mean of what it has seen, not a first-order filter
-    from zero: with 0.5 s of learning a filter at 2 /s would still miss exp(-1) = 37 % of either bias."""
+    from zero: with 0.5 s of learning a filter at 2 /s would still miss exp(-1) = 37 % of either bias. The
+    still window that proved the stillness counts: at the sample that proves it, the biases are its mean."""
     gyro_bias, accel_bias = 0.006, 0.015
-    out = hanging_still(accel_bias, gyro_bias, 1.0)  # still from 0.5 s, learning for the last 0.5 s
+    gains = ControllerParams(model=MODEL).estimator
+    out = hanging_still(accel_bias, gyro_bias, 1.0)  # still from the start, proven at 0.5 s, learning to 1 s
+    proven = next(e for e in out if e.learnt_s > 0.0)
+    assert proven.learnt_s == pytest.approx(gains.still_for_s, abs=DT)
+    # the mean of ~100 samples: within 4 sigma of the noise's mean (0.002 / 10 and 0.02 / 10)
+    assert proven.gyro_bias_radps == pytest.approx(gyro_bias, abs=0.0008)
+    assert proven.accel_bias_mps2 == pytest.approx(accel_bias, abs=0.008)
     end = out[-1]
-    assert 0.45 < end.learnt_s <= 0.5 + DT
-    # the mean of 100 samples: within 4 sigma of the noise's mean (0.002 / 10 and 0.02 / 10)
-    assert end.gyro_bias_radps == pytest.approx(gyro_bias, abs=0.0008)
-    assert end.accel_bias_mps2 == pytest.approx(accel_bias, abs=0.008)
+    assert 0.95 < end.learnt_s <= 1.0 + DT
+    assert end.gyro_bias_radps == pytest.approx(gyro_bias, abs=0.0006)
+    assert end.accel_bias_mps2 == pytest.approx(accel_bias, abs=0.006)
+
+
+def jittered_still(last_gyro_radps: float, last_force_mps2: float, gyro_bias: float, accel_bias: float):
+    """A pendulum hanging still on a tool that jitters (an MRU's noise in the command): the IMU reads
+    alternating +-3 mrad/s and +-0.3 m/s^2 the observer is not told of, then, the sample the phase proves
+    still, a swing's instantaneous reading; after it the phase breaks (the tool accelerates)."""
+    gains = ControllerParams(model=MODEL).estimator
+    est = ESTIMATE_UNSTARTED
+    i = 0
+    while est.still_s + DT < gains.still_for_s:  # up to the sample before the proof
+        i += 1
+        sign = 1.0 if i % 2 else -1.0
+        est = estimate_step(PAYLOAD, R, gains, est, gyro_bias + 0.003 * sign, accel_bias + 0.3 * sign, G,
+                            (0.0, 0.0), 0.0, DT)
+    est = estimate_step(PAYLOAD, R, gains, est, gyro_bias + last_gyro_radps, accel_bias + last_force_mps2, G,
+                        (0.0, 0.0), 0.0, DT)
+    assert est.learnt_s > 0.0  # the phase was proven still
+    est = estimate_step(PAYLOAD, R, gains, est, gyro_bias, accel_bias, G, (0.05, 0.0), 0.0, DT)
+    assert est.still_s == 0.0  # and broke a sample later
+    return est
+
+
+@pytest.mark.parametrize("last_gyro_radps, last_force_mps2", [(0.012, -0.16), (-0.009, 0.3), (0.0, 0.0)])
+def test_a_short_still_phase_learns_its_window_not_its_last_sample(last_gyro_radps, last_force_mps2):
+    """vessel-head-mru-mid-grade seed 2 before this: a still phase proven at t = 24.34 s broke a sample
+    later; its last sample (gyro -12 mrad/s, f_t -0.16 m/s^2 of a swing and the tool's jitter) became both
+    biases, and the estimate leant 2.6 deg while the payload hung within 0.2 deg. Its window's means were
+    0.23 mrad/s and 0.013 m/s^2: learnt from the window, the phantom never starts."""
+    gyro_bias, accel_bias = 0.002, 0.01
+    est = jittered_still(last_gyro_radps, last_force_mps2, gyro_bias, accel_bias)
+    n = ControllerParams(model=MODEL).estimator.still_for_s / DT
+    # the window's mean: the jitter cancels pairwise, the last sample weighs 1 / n
+    assert est.gyro_bias_radps == pytest.approx(gyro_bias, abs=0.003 + abs(last_gyro_radps) / n * 1.5)
+    assert est.accel_bias_mps2 == pytest.approx(accel_bias, abs=0.3 / n + abs(last_force_mps2) / n * 1.5)
+    # then 5 s hanging still on the jittering tool, never still again (it keeps accelerating a little): the
+    # angle stays near zero; from the last sample's biases it would lean 0.16-0.3 / (k g) = 1.2-2.2 deg
+    gains = ControllerParams(model=MODEL).estimator
+    for i in range(int(5.0 / DT)):
+        sign = 1.0 if i % 2 else -1.0
+        est = estimate_step(PAYLOAD, R, gains, est, gyro_bias + 0.003 * sign, accel_bias + 0.3 * sign, G,
+                            (0.02, 0.0), 0.0, DT)
+        assert est.still_s == 0.0
+    assert abs(math.degrees(est.q4_rad - math.atan2(-0.02, G))) < 0.15
 
 
 def test_aligned_only_once_the_biases_are_learnt():
