@@ -21,13 +21,16 @@ and the angle is pulled to the hanging one (rate ka): what the angle picked up f
 before it was known goes too. Until 1/ka (1/kg) of still time has been learnt, both biases take the
 running mean of what was learnt so far (gain dt / learnt time): a first-order filter at rate k
 alone keeps exp(-k t) of its zero start, 5 % after the 1.5 s a scenario may give before a move.
+The window that proves a phase still (`still_for_s`) is the first measurement, its means weighted by its
+length: a phase may break a sample after its proof, and one sample of a pendulum on a jittering tool
+(an MRU's noise fed forward) reads its swing, not its biases.
 
 "Still" is judged from the raw gyro alone, its 0.2 s average against its 1 s average (a swing
 shows as their difference; a gyro bias, not yet learnt, as neither), so the judgement does not
 wait for the bias it is there to find.
 
 Alignment (as an inertial unit aligns before it navigates): until the biases have been learnt over
-`align_s` of still time, or the gyro shows a swing larger than a phantom could be (its 0.2 s and
+`align_s` of still time beyond the proving window, or the gyro shows a swing larger than a phantom could be (its 0.2 s and
 1 s averages `swing_seen_radps` apart: about 0.2 deg at the rig's 1.4 s period), the estimate is
 not `aligned` and the controller does not damp on it. A phantom lean from unlearnt biases (0.014
 m/s^2 reads as 0.12 deg) would otherwise move the tool and swing the very payload whose stillness
