@@ -30,8 +30,9 @@ shows as their difference; a gyro bias, not yet learnt, as neither), so the judg
 wait for the bias it is there to find.
 
 Alignment (as an inertial unit aligns before it navigates): until the biases have been learnt over
-`align_s` of still time beyond the proving window, or the gyro shows a swing larger than a phantom could be (its 0.2 s and
-1 s averages `swing_seen_radps` apart: about 0.2 deg at the rig's 1.4 s period), the estimate is
+`align_s` of still time beyond the proving window, or the gyro shows a swing larger than a phantom
+could be (its 0.2 s and 1 s averages `swing_seen_radps` apart: about 0.2 deg at the rig's 1.4 s
+period), the estimate is
 not `aligned` and the controller does not damp on it. A phantom lean from unlearnt biases (0.014
 m/s^2 reads as 0.12 deg) would otherwise move the tool and swing the very payload whose stillness
 the learning needs.
