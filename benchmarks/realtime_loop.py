@@ -204,8 +204,11 @@ def main(argv: list[str] | None = None) -> int:
                 print("      host stalls (SCHED_FIFO 99 sentinel, > 1 ms): " + ", ".join(
                     f"CPU {c['cpu']} {len(c['stalls'])} (worst {max((v for _, v in c['stalls']), default=0) / 1e6:.1f} ms)"
                     for c in stalls))
-                for start_ns, end_ns in f["unexplained_windows"][:10]:
-                    under = overlapping(stalls, start_ns, end_ns)
+                unders = [overlapping(stalls, a, b) for a, b in f["unexplained_windows"]]
+                seen = sum(1 for u in unders if u)
+                print(f"      the {len(unders)} misses the adapter's wake-ups do not explain: {seen} under a host stall "
+                      f"the sentinel saw, {len(unders) - seen} without one")
+                for under in unders[:10]:
                     print("      unexplained miss: " + (", ".join(f"CPU {c} stalled {ms:.1f} ms" for c, ms in under)
                                                         if under else "no host stall seen"))
             for detail in f["safe"][:3]:
