@@ -160,5 +160,8 @@ def test_a_real_time_session_whose_disk_fills_ramps_the_platform_to_neutral_arme
     assert ramp_states[-1][0] >= end_t - 0.05 and after[first_off][0] >= end_t - 1e-6  # armed until the end
     heave = [h for _t, h, _arm in ramp_states]
     assert max(abs(h) for h in heave) > 0.01  # the platform was still heaving after the failure
-    assert max(abs(b - a) for a, b in itertools.pairwise(heave)) < 0.01  # a ramp, not a step (< 10 mm a period)
+    # A ramp, not a step: under 10 mm a 5 ms period, as a rate (a loaded host's subscriber can miss samples:
+    # seen, 10.03 mm between two samples some periods apart).
+    rates = [abs(b[1] - a[1]) / (b[0] - a[0]) for a, b in itertools.pairwise(ramp_states) if b[0] > a[0]]
+    assert max(rates) < 0.01 / 0.005, max(rates)
     assert abs(after[first_off][1]) < 1e-9  # at neutral when the adapter is disarmed
