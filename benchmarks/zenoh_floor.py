@@ -44,7 +44,7 @@ from hil.session.rt_lease import RealTimeLease
 from hil.session.scheduling import FEED_PRIORITY, RECORDER_PRIORITY
 from hil.transport import recovery
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
-from hil.transport.node import keep_thread_state
+from hil.transport.node import keep_thread_state_once
 from hil.transport.qos import publisher_qos
 from hil.transport.router import RouterProcess
 
@@ -162,7 +162,7 @@ def measure_floor(
             if extras.direct:
                 def on_pong(sample: zenoh.Sample, clock=time.perf_counter_ns) -> None:
                     received = clock()
-                    _keep_thread_state_once()
+                    keep_thread_state_once()
                     pongs.put(received)
 
                 subscriber = session.declare_subscriber(PONG_KEY, zenoh.handlers.Callback(on_pong, indirect=False))
@@ -206,12 +206,6 @@ def measure_floor(
         "per_run_round_trips_per_s": [round(r["round_trips_per_s"]) for r in results],
         **cores(),
     }
-
-
-def _keep_thread_state_once(state=threading.local()) -> None:
-    if not getattr(state, "kept", False):
-        keep_thread_state()
-        state.kept = True
 
 
 def _publisher(session: zenoh.Session, key: str, express: bool, advanced: bool):
@@ -323,7 +317,7 @@ def _pong(mode: str, connect: list[str], low_latency: bool, express: bool, extra
         publisher = _publisher(session, PONG_KEY, express, extras.advanced)
         if extras.direct:
             def echo(sample: zenoh.Sample) -> None:
-                _keep_thread_state_once()
+                keep_thread_state_once()
                 publisher.put(sample.payload)
 
             _subscriber = session.declare_subscriber(PING_KEY, zenoh.handlers.Callback(echo, indirect=False))

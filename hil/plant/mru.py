@@ -32,8 +32,8 @@ NAN_READING = (math.nan,) * 6
 PRESETS = ("high-grade", "mid-grade")
 
 
-class MruReading(NamedTuple):
-    """What the MRU outputs, at its own point on the deck (displacements from neutral, W axes)."""
+class InPlaneMotion(NamedTuple):
+    """A point's in-plane motion: displacements from neutral and their rates, W axes."""
 
     surge_m: float
     heave_m: float
@@ -43,15 +43,16 @@ class MruReading(NamedTuple):
     pitch_rate_radps: float
 
 
-class DeckTruth(NamedTuple):
+class MruReading(InPlaneMotion):
+    """What the MRU outputs, at its own point on the deck."""
+
+    __slots__ = ()
+
+
+class DeckTruth(InPlaneMotion):
     """The deck's true in-plane motion at the platform's rotation centre (what the platform generator gives)."""
 
-    surge_m: float
-    heave_m: float
-    pitch_rad: float
-    surge_rate_mps: float
-    heave_rate_mps: float
-    pitch_rate_radps: float
+    __slots__ = ()
 
 
 @dataclass(frozen=True)

@@ -112,6 +112,13 @@ def keep_thread_state() -> None:
     _zenoh_thread.pinned = True
 
 
+def keep_thread_state_once() -> None:
+    """keep_thread_state, the first time this thread calls it (a direct callback of the benchmarks: Node's own
+    inlines the same test to stay one Python frame a sample)."""
+    if not getattr(_zenoh_thread, "pinned", False):
+        keep_thread_state()
+
+
 class TappedPublisher:
     """A publisher whose every `every`-th put is copied to a viz tap while someone listens there.
 
