@@ -22,7 +22,7 @@ from test_realtime_support import (
 )
 from test_recording import FakeClock
 
-from hil.messages import PlantState, make_header
+from hil.messages import PlantState, PlatformState, make_header
 from hil.recording import McapRecorder, open_recording
 from hil.transport.config import ZenohEndpoints, make_zenoh_config
 
@@ -107,21 +107,28 @@ def test_a_session_whose_disk_fills_ends_in_order_and_exits_non_zero(tmp_path):
         assert seqs and seqs == list(range(len(seqs)))  # what was written reads back, without a hole
 
 
-class PlantStates:
-    """plant/state as the session publishes it: (session time, platform heave, arm state), from a client of
-    the session's router (the recording has failed: what follows is not in the file)."""
+class LiveStates:
+    """What the session publishes after the recording failed (so not in the file), from a client of its router:
+    plant/state as (session time, heave the plant feels, arm state) and the generator's own platform/state as
+    (session time, heave commanded)."""
 
     def __init__(self, endpoint: str):
         self.session = zenoh.open(make_zenoh_config(ZenohEndpoints(mode="client", connect=(endpoint,))))
-        self.seen: list[tuple[float, float, str]] = []
-        self._sub = self.session.declare_subscriber(f"hil/{SESSION}/plant/state", self._on)
+        self.plant: list[tuple[float, float, str]] = []
+        self.platform: list[tuple[float, float]] = []
+        self._subs = [self.session.declare_subscriber(f"hil/{SESSION}/plant/state", self._on_plant),
+                      self.session.declare_subscriber(f"hil/{SESSION}/platform/state", self._on_platform)]
 
-    def _on(self, sample) -> None:
+    def _on_plant(self, sample) -> None:
         st = PlantState.FromString(sample.payload.to_bytes())
-        self.seen.append((st.header.t, st.heave, st.arm_state))
+        self.plant.append((st.header.t, st.heave, st.arm_state))
+
+    def _on_platform(self, sample) -> None:
+        st = PlatformState.FromString(sample.payload.to_bytes())
+        self.platform.append((st.header.t, st.heave))
 
     def close(self) -> None:
-        del self._sub
+        del self._subs
         self.session.close()
 
 
@@ -130,7 +137,7 @@ def test_a_real_time_session_whose_disk_fills_ramps_the_platform_to_neutral_arme
     with small_disk(tmp_path, 512) as disk:  # fills a few seconds in: the platform is heaving by then
         s = sessions(free_port(), disk / "session.mcap", duration_s=20.0)
         events = s.open_events()
-        plant = PlantStates(s.endpoint)
+        live = LiveStates(s.endpoint)
         try:
             failed = events.wait("recorder", "recording_failed", 60)
             ramp = s.wait_line(r"^platform: ramp to neutral from t = ([0-9.]+) s, cross-fade over ([0-9.]+) s", 30)
@@ -140,7 +147,7 @@ def test_a_real_time_session_whose_disk_fills_ramps_the_platform_to_neutral_arme
             disarmed = events.wait("plant", "disarmed", 10)
             code = s.finish(60)
         finally:
-            plant.close()
+            live.close()
             events.close()
     said = "".join(s.stdout) + s.stderr
     safe = [e.detail for e in events.seen if e.source == "plant" and e.kind == "safe_entered"]
@@ -151,7 +158,7 @@ def test_a_real_time_session_whose_disk_fills_ramps_the_platform_to_neutral_arme
     assert "adapter disarmed: operator disarm from ARMED" in said and "Traceback" not in said, said
     assert "hil run: FAILED: recording failed: " in said, said
     assert disarmed.header.t >= end_t - 1e-6, (disarmed.header.t, end_t)  # not before the ramp's end
-    states = sorted(plant.seen)
+    states = sorted(live.plant)
     assert "SAFE" not in {arm for _t, _h, arm in states}, said
     after = [st for st in states if st[0] >= failed.header.t]
     first_off = next(i for i, st in enumerate(after) if st[2] == "DISARMED")
@@ -160,8 +167,11 @@ def test_a_real_time_session_whose_disk_fills_ramps_the_platform_to_neutral_arme
     assert ramp_states[-1][0] >= end_t - 0.05 and after[first_off][0] >= end_t - 1e-6  # armed until the end
     heave = [h for _t, h, _arm in ramp_states]
     assert max(abs(h) for h in heave) > 0.01  # the platform was still heaving after the failure
-    # A ramp, not a step: under 10 mm a 5 ms period, as a rate (a loaded host's subscriber can miss samples:
-    # seen, 10.03 mm between two samples some periods apart).
-    rates = [abs(b[1] - a[1]) / (b[0] - a[0]) for a, b in itertools.pairwise(ramp_states) if b[0] > a[0]]
-    assert max(rates) < 0.01 / 0.005, max(rates)
+    # A ramp, not a step, on the generator's own stream: the plant holds a late platform sample and then
+    # catches up, which on a loaded host looks like a step between plant/state samples (seen: 3.2 m/s).
+    commanded = sorted(st for st in live.platform if failed.header.t <= st[0] <= end_t + 1e-6)
+    assert len(commanded) > 10, commanded
+    rates = [abs(b[1] - a[1]) / (b[0] - a[0]) for a, b in itertools.pairwise(commanded) if b[0] > a[0]]
+    assert max(rates) < 0.01 / 0.005, max(rates)  # under 10 mm a 5 ms period
+    assert abs(commanded[-1][1]) < 1e-4, commanded[-1]  # the generator's ramp ends at neutral
     assert abs(after[first_off][1]) < 1e-9  # at neutral when the adapter is disarmed
