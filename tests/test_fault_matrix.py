@@ -131,11 +131,16 @@ class Run:
 
 
 def gapless(rec, session: str = "local") -> dict[str, int]:
-    """Each recorded stream's samples, asserting seq runs without a gap from its first; nothing stated lost."""
+    """Each recorded stream's samples, asserting its seqs run without a hole or a repeat from its first; nothing
+    stated lost. The set, not the file's order: a sample recovered from its publisher's cache is written when it
+    arrives, after newer ones (seen under load: controller/command after a router stop)."""
     counts = {}
     for stream in RECORDED:
-        seq = np.asarray(rec.stream(f"hil/{session}/{stream}")["header.seq"], dtype=np.int64)
-        assert len(seq) and np.array_equal(seq, np.arange(seq[0], seq[0] + len(seq))), f"{stream}: seq has gaps"
+        seq = np.sort(np.asarray(rec.stream(f"hil/{session}/{stream}")["header.seq"], dtype=np.int64))
+        assert len(seq), f"{stream}: no samples"
+        expected = np.arange(seq[0], seq[0] + len(seq))
+        missing = np.setdiff1d(np.arange(seq[0], seq[-1] + 1), seq)
+        assert np.array_equal(seq, expected), f"{stream}: seq holes {missing[:10]}, repeats {len(seq) - len(np.unique(seq))}"
         counts[stream] = len(seq)
     assert not rec.losses, rec.damage_lines()
     loss = json.loads(rec.metadata["hil.sync"]["loss"])

@@ -70,6 +70,15 @@ def test_an_unchanged_controller_replays_a_sim_recording_exactly(sim_recording):
     assert cli.main(["replay", str(sim_recording), "--controller", "--quiet"]) == 0
 
 
+def test_measurements_recovered_late_are_replayed_in_the_order_they_were_published(sim_recording, tmp_path):
+    from test_review import with_late_arrivals
+
+    late = tmp_path / "late.mcap"
+    assert with_late_arrivals(sim_recording, late, 37) > 10
+    result = replay_controller(late)
+    assert result.compared == result.replayed == 300 and result.max_abs == 0.0
+
+
 def test_a_changed_gain_is_detected_with_exit_status_1(sim_recording, capsys):
     result = replay_controller(sim_recording, ["controller.kp_per_s=6"])
     assert result.max_abs > 1e-6

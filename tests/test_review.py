@@ -427,3 +427,55 @@ def test_losses_are_reported_from_seq_gaps_and_health_counters(recordings, tmp_p
     assert drops["drop_counters"][f"{health_topic}:drops"] == 5
     page = render_html([s], {})
     assert f"{health_topic}:drops" in page and state_topic in page
+
+
+LATE_STREAMS = ("/plant/state", "/controller/status", "/platform/state", "/plant/measurement")
+
+
+def with_late_arrivals(src: Path, dst: Path, late_every: int, late_streams: tuple[str, ...] = LATE_STREAMS) -> int:
+    """``src`` rewritten by the independent writer with every ``late_every``-th message of those streams written
+    last, 2 s after the session's end in log time: a sample the recorder asked back from its publisher's cache.
+    The number moved."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f_in, open(dst, "wb") as f_out:
+        reader = make_reader(f_in)
+        w = Writer(f_out)
+        w.start(reader.get_header().profile, reader.get_header().library)
+        schemas, channels, late, end_ns = {}, {}, [], 0
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                          schemas[schema.id], channel.metadata)
+            end_ns = max(end_ns, msg.log_time)
+            if channel.topic.endswith(late_streams) and msg.sequence % late_every == 3:
+                late.append((channel.id, msg))
+                continue
+            w.add_message(channels[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+        for cid, msg in late:
+            w.add_message(channels[cid], end_ns + 2_000_000_000, msg.data, msg.publish_time, msg.sequence)
+        for record in reader.iter_metadata():
+            w.add_metadata(record.name, record.metadata)
+        w.finish()
+    return len(late)
+
+
+def test_samples_recovered_late_are_reviewed_in_the_order_they_were_published(recordings, tmp_path):
+    """The recorder writes a sample its publisher's cache gave back when it arrives, after newer ones: the file's
+    order is not the session's. Review, its verdict and its series take the published order."""
+    from hil.recording.reader import open_recording
+
+    src = recordings["paper-c"]
+    late = tmp_path / "late.mcap"
+    assert with_late_arrivals(src, late, 97) > 30
+    topic = f"hil/{open_session(src).session_name}/plant/state"
+    moved = open_recording(late).stream(topic)
+    assert np.any(np.diff(moved["header.t"]) < 0)  # the file's order, as read: late ones last
+    np.testing.assert_array_equal(moved.by_header_time()["header.t"], open_recording(src).stream(topic)["header.t"])
+    (a, *_), (b, *_) = load_session(src), load_session(late)
+    for name in ("t_s", "q", "heave_m", "x_ref_local_m", "lqr_accel_mps2", "deck_pose"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    assert open_session(late).metrics == open_session(src).metrics

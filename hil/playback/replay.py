@@ -248,7 +248,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
         if tp not in rec.topics:
             raise ReplayError(f"{path}: the stream {tp} is missing (streams: {', '.join(rec.topics)})")
     dt = setup.control_dt_s
-    measurements = rec.stream(topics["plant/measurement"]).messages
+    measurements = rec.stream(topics["plant/measurement"]).by_header_time().messages  # replayed in published order
     platform_by_k = {int(round(m.header.t / dt)): m for m in rec.stream(topics["platform/state"]).messages}
     platform_ks = sorted(platform_by_k)
     recorded_u = {int(m.measurement_seq): tuple(m.u) for m in rec.stream(topics["controller/command"]).messages}

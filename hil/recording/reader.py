@@ -146,6 +146,23 @@ class Stream:
         self._cache[name] = column
         return column
 
+    def by_header_time(self) -> Stream:
+        """This stream in session-time order (``header.t``, stable): the order it was published in. The file's
+        order is arrival: a sample recovered from its publisher's cache is written after newer ones. Itself when
+        already in order or without a header."""
+        if "header.t" not in self._fields or len(self) < 2:
+            return self
+        t = np.asarray(self["header.t"], dtype=np.float64)
+        if not np.any(np.diff(t) < 0):
+            return self
+        cached = self._cache.get("@by_header_time")
+        if cached is None:
+            order = np.argsort(t, kind="stable")
+            cached = Stream(self.topic, self.message_class, [self.messages[i] for i in order], self.log_time_ns[order],
+                            self.publish_time_ns[order], self.sequence[order], self.undecodable)
+            self._cache["@by_header_time"] = cached
+        return cached
+
     def __repr__(self) -> str:
         return f"Stream({self.topic!r}, {self.schema_name}, {len(self)} messages)"
 

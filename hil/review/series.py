@@ -105,8 +105,8 @@ def load_session(path: Path | str) -> tuple[SessionSeries, Scenario, dict, objec
     for name, tp in needed.items():
         if tp not in rec.topics:
             raise RecordingError(f"{path}: the stream {tp} is missing (streams: {', '.join(rec.topics)})")
-    ps = rec.stream(needed["plant/state"])
-    cs = rec.stream(needed["controller/status"])
+    ps = rec.stream(needed["plant/state"]).by_header_time()  # published order: a recovered sample is written late
+    cs = rec.stream(needed["controller/status"]).by_header_time()
     n = min(len(ps), len(cs))
     t = np.asarray(ps["header.t"][:n])
     series = SessionSeries(
@@ -160,7 +160,7 @@ def _deck_measured(rec, topic: str, scenario: Scenario, config: dict, n: int) ->
 
     if scenario.platform.motion_source != "mru" or topic not in rec.topics:
         return None
-    readings = np.asarray(rec.stream(topic)["mru"][:n])
+    readings = np.asarray(rec.stream(topic).by_header_time()["mru"][:n])
     rig = load_typed(Rig, config["rig"], source="recording metadata")
     if rig.mru is None or readings.ndim != 2 or readings.shape[1:] != (6,) or len(readings) < n:
         return None
@@ -175,7 +175,7 @@ def _deck_pose(rec, topic: str, t: np.ndarray, heave_m: np.ndarray) -> np.ndarra
     pose[:, 2] = heave_m
     if topic not in rec.topics:
         return pose
-    plat = rec.stream(topic)
+    plat = rec.stream(topic).by_header_time()  # np.interp needs its instants increasing
     if not len(plat):
         return pose
     tp = np.asarray(plat["header.t"])

@@ -129,7 +129,7 @@ def of_recording(rec, session: str, scenario, *, armed_expected: bool) -> Verdic
     rec = open_recording(rec) if not hasattr(rec, "stream") else rec
     topics = set(rec.topics)
     meas_topic, timing_topic = keys.topic(session, "plant/measurement"), keys.topic(session, "plant/timing")
-    meas = rec.stream(meas_topic) if meas_topic in topics else None
+    meas = rec.stream(meas_topic).by_header_time() if meas_topic in topics else None
     t_s = list(meas["header.t"]) if meas is not None else []
     states = list(meas["arm_state"]) if meas is not None else []
     entries = []
@@ -137,7 +137,7 @@ def of_recording(rec, session: str, scenario, *, armed_expected: bool) -> Verdic
     if events_topic in topics:
         entries = [SafeEntry(e.header.t, e.detail) for e in rec.stream(events_topic)
                    if e.source == "plant" and e.kind == "safe_entered"]
-    timing = rec.stream(timing_topic) if timing_topic in topics else None
+    timing = rec.stream(timing_topic).by_header_time() if timing_topic in topics else None
     missed = list(timing["deadline_missed"]) if timing is not None else None
     missed_t = list(timing["header.t"]) if timing is not None else ()
     plan = planned_from_s([(ev.kind, ev.at_s) for ev in scenario.events])
