@@ -98,7 +98,8 @@ class Lab:
                     "--log-dir", str(self.tmp / f"agent-{host}")]
             if configs and host in configs:
                 argv += ["--zenoh-config", configs[host]]
-            agents.append(self.run(host, argv))
+            # a host of its own: its own real-time lease (one machine's lease would refuse the second host)
+            agents.append(self.run(host, argv, {**os.environ, "HIL_RT_LEASE_FILE": str(self.tmp / f"rt-{host}.lock")}))
         for agent in agents:
             agent.wait_line(r"^ready agent ", 30)
         return agents

@@ -1,7 +1,9 @@
 """The launch cores without processes: manifest validation, start order, restart policy, agent protocol."""
 from __future__ import annotations
 
+import os
 import random
+import signal
 
 import pytest
 
@@ -218,3 +220,42 @@ def test_real_time_links_the_loop_peer_to_peer_and_lockstep_keeps_the_router():
     assert peer_args("peer", "plant", ends, []) == ["--mode", "peer", "--listen", ends["plant"]]
     assert peer_args("peer", "controller", ends, ["plant"]) == ["--mode", "peer", "--connect", ends["plant"]]
     assert peer_args("peer", "platform", ends, ["plant", "controller"]) == []  # the rest stay the router's clients
+
+
+def test_an_agent_holds_the_hosts_real_time_lease_for_one_session_at_a_time(tmp_path, monkeypatch):
+    """A real-time start takes this host's lease for its session (hil.session.rt_lease), the session's other
+    services share it, another session's real-time start is refused naming the holder, and the lease is
+    dropped when the session's last service here is stopped or exits."""
+    import threading
+
+    from hil.launch.agent import Supervisor
+    from hil.session.rt_lease import HostBusy, RealTimeLease, read_holder
+
+    lease = tmp_path / "rt.lock"
+    monkeypatch.setenv("HIL_RT_LEASE_FILE", str(lease))
+    child = tmp_path / "python"  # stands in for the interpreter: runs until it is signalled
+    child.write_text("#!/bin/sh\nexec sleep 600\n")
+    child.chmod(0o755)
+    exited = threading.Event()
+    agent = Supervisor("rig", tmp_path, lambda p: exited.set() if proto.decode_event(p).kind == "exited" else None,
+                       python=str(child))
+    rt = ("--rt-priority", "50")
+    try:
+        assert agent.start(proto.StartRequest("a", "plant", rt)).ok
+        assert agent.start(proto.StartRequest("a", "controller", rt)).ok  # the same session shares it
+        assert read_holder(lease).session == "a"
+        with pytest.raises(HostBusy):
+            RealTimeLease("elsewhere", lease).acquire()  # a `hil run --rt-priority` on this host is refused
+        refused = agent.start(proto.StartRequest("b", "plant", rt))
+        assert not refused.ok and "another real-time session" in refused.error and "session 'a'" in refused.error
+        assert agent.start(proto.StartRequest("b", "recorder", ())).ok  # no real-time scheduling: no lease
+        agent.stop(proto.StopRequest("a", ("controller",), 5.0))
+        assert read_holder(lease).session == "a"  # its plant still runs
+        agent.stop(proto.StopRequest("a", None, 5.0))
+        RealTimeLease("next", lease).acquire().release()  # free again
+        assert agent.start(proto.StartRequest("b", "plant", rt)).ok
+        os.kill(next(m.process.pid for (s, n), m in agent.procs.items() if (s, n) == ("b", "plant")), signal.SIGKILL)
+        assert exited.wait(30)  # the plant is never restarted: session b has no real-time service left here
+        RealTimeLease("next", lease).acquire().release()
+    finally:
+        agent.stop_everything(timeout_s=5.0)

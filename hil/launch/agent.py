@@ -9,6 +9,12 @@ Each service runs as ``python -m services.<module>`` in its own process group, i
 ``<log-dir>/<session>-<service>.log``. Restart policy per service (hil.launch.policy): "never"
 or "on-failure" within a budget; the plant adapter and the platform generator are never
 restarted automatically, whatever the request says. SIGTERM stops every child, then the agent.
+
+A service started with real-time scheduling (``--rt-priority``) needs this host's real-time lease
+(hil.session.rt_lease), as `hil run --rt-priority` does: the agent takes it for the session at its first
+such start, shares it with that session's other services, and drops it when none of them runs any more.
+A start for another session while it is held is refused at once, naming the holder (a request has no
+time to wait in).
 """
 from __future__ import annotations
 
@@ -27,6 +33,7 @@ from hil.launch import protocol as proto
 from hil.launch.policy import ACTUATOR_SERVICES, PolicyError, RestartPolicy, effective_policy, restarted_out, service_argv, should_restart
 from hil.transport.config import ZenohConfigError, add_common_flags, endpoints_from_args
 from hil.session.heartbeat import heartbeat_of
+from hil.session.rt_lease import HostBusy, RealTimeLease
 
 STDERR_TAIL_LINES = 20
 DESCRIPTION = "Start, stop and watch heave-hil services on this host (one agent per machine)."
@@ -46,6 +53,11 @@ class Managed:
     stop_requested: bool = False
     stderr_tail: deque = field(default_factory=lambda: deque(maxlen=STDERR_TAIL_LINES))
 
+    @property
+    def real_time(self) -> bool:
+        """Started with real-time scheduling: it needs the host's real-time lease."""
+        return "--rt-priority" in self.flags[::2]
+
     def info(self) -> proto.ProcessInfo:
         code = self.process.poll() if self.process is not None else None
         return proto.ProcessInfo(self.session, self.service, self.process.pid if self.process else 0,
@@ -63,6 +75,7 @@ class Supervisor:
         self.python = python
         self.lock = threading.Lock()
         self.procs: dict[tuple[str, str], Managed] = {}
+        self.leases: dict[str, RealTimeLease] = {}  # session -> this host's real-time lease, while it needs it
 
     # -- requests (Zenoh threads) --------------------------------------------------------
     def handle(self, payload: bytes) -> bytes:
@@ -91,6 +104,11 @@ class Supervisor:
             if old is not None and old.process is not None and old.process.poll() is None:
                 return proto.Reply(False, f"{self.host}: {req.service} of session {req.session} already runs "
                                           f"(pid {old.process.pid})", (old.info(),))
+            if "--rt-priority" in req.flags[::2] and req.session not in self.leases:
+                try:  # flock is per open file: this agent's lease for another session refuses it too, naming that one
+                    self.leases[req.session] = RealTimeLease(req.session).acquire()
+                except HostBusy as exc:
+                    return proto.Reply(False, f"{self.host}: {req.service} of session {req.session}: {exc}")
             self.log_dir.mkdir(parents=True, exist_ok=True)
             managed = Managed(req.session, req.service, list(req.flags), effective_policy(req.service, req.restart),
                               self.log_dir / f"{req.session}-{req.service}.log")
@@ -131,6 +149,8 @@ class Supervisor:
             if code != 0 and not m.stop_requested and not restart:
                 note = ("never restarted automatically: it drives actuators" if m.service in ACTUATOR_SERVICES
                         else f"restart policy {m.policy.mode}, {m.restarts} of {m.policy.max_restarts} restarts used")
+            if not restart:
+                self._release_if_done(m.session)  # before the event: who sees the exit finds the lease free
             self._event(m, "stopped" if m.stop_requested else "exited", code, restarting=restart, detail=note)
             if restart:
                 m.restarts += 1
@@ -158,7 +178,19 @@ class Supervisor:
         with self.lock:
             for m in targets:
                 self.procs.pop((m.session, m.service), None)
+            self._release_if_done(req.session)
         return proto.Reply(True, processes=infos)
+
+    def _release_if_done(self, session: str) -> None:
+        """Under self.lock: the session's real-time lease, dropped once none of its real-time services runs here."""
+        lease = self.leases.get(session)
+        if lease is None:
+            return
+        if any(m.session == session and m.real_time and m.process is not None and m.process.poll() is None
+               for m in self.procs.values()):
+            return
+        lease.release()
+        del self.leases[session]
 
     def stop_everything(self, timeout_s: float = 6.0) -> None:
         for session in sorted({s for s, _ in self.procs}):
