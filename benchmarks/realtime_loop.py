@@ -202,12 +202,15 @@ def main(argv: list[str] | None = None) -> int:
                   + f" | {verdicts(rate, f, floor)}", flush=True)
             if stalls is not None:
                 print("      host stalls (SCHED_FIFO 99 sentinel, > 1 ms): " + ", ".join(
+                    f"CPU {c['cpu']} watcher FAILED ({c['failed']})" if "failed" in c else
                     f"CPU {c['cpu']} {len(c['stalls'])} (worst {max((v for _, v in c['stalls']), default=0) / 1e6:.1f} ms)"
                     for c in stalls))
                 unders = [overlapping(stalls, a, b) for a, b in f["unexplained_windows"]]
                 seen = sum(1 for u in unders if u)
+                unwatched = [c["cpu"] for c in stalls if "failed" in c]
                 print(f"      the {len(unders)} misses the adapter's wake-ups do not explain: {seen} under a host stall "
-                      f"the sentinel saw, {len(unders) - seen} without one")
+                      f"the sentinel saw, {len(unders) - seen} without one"
+                      + (f" (CPU {', '.join(map(str, unwatched))} unwatched: those are not known)" if unwatched else ""))
                 for under in unders[:10]:
                     print("      unexplained miss: " + (", ".join(f"CPU {c} stalled {ms:.1f} ms" for c, ms in under)
                                                         if under else "no host stall seen"))

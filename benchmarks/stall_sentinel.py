@@ -57,33 +57,37 @@ class Sentinel:
 
     interval_ms: float = INTERVAL_MS
     threshold_ms: float = THRESHOLD_MS
-    procs: list[subprocess.Popen] = field(default_factory=list)
+    procs: list[tuple[int, subprocess.Popen]] = field(default_factory=list)  # (CPU, its watcher)
 
     def start(self) -> "Sentinel":
         for cpu in sorted(os.sched_getaffinity(0)):
-            self.procs.append(subprocess.Popen(
+            self.procs.append((cpu, subprocess.Popen(
                 [sys.executable, "-m", "benchmarks.stall_sentinel", "--watch-cpu", str(cpu),
                  "--interval-ms", str(self.interval_ms), "--threshold-ms", str(self.threshold_ms)],
-                stdout=subprocess.PIPE, text=True))
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
         return self
 
     def stop(self) -> list[dict]:
-        """Each CPU's {"cpu", "wakeups", "stalls": [[wall_ns, late_ns], ...]}."""
+        """Each CPU's {"cpu", "wakeups", "stalls": [[wall_ns, late_ns], ...]}; a watcher that did not report
+        gives {"cpu", "failed": why} instead, so an unwatched CPU is never read as one without stalls."""
         out = []
-        for proc in self.procs:
+        for _cpu, proc in self.procs:
             proc.terminate()
-        for proc in self.procs:
-            text, _ = proc.communicate(timeout=10)
+        for cpu, proc in self.procs:
+            text, err = proc.communicate(timeout=10)
             lines = text.strip().splitlines()
-            if proc.returncode == 0 and lines:
-                out.append(json.loads(lines[-1]))
+            try:
+                out.append(json.loads(lines[-1]) if proc.returncode == 0 and lines else
+                           {"cpu": cpu, "failed": f"exit {proc.returncode}: {(err.strip().splitlines() or ['no output'])[-1]}"})
+            except json.JSONDecodeError:
+                out.append({"cpu": cpu, "failed": f"not a report: {lines[-1][:80]!r}"})
         self.procs = []
         return out
 
 
 def overlapping(stalls: list[dict], start_ns: int, end_ns: int) -> list[tuple[int, float]]:
     """(cpu, stall ms) of every stall that overlaps the wall-clock window [start_ns, end_ns]."""
-    return [(s["cpu"], late / 1e6) for s in stalls for at, late in s["stalls"]
+    return [(s["cpu"], late / 1e6) for s in stalls for at, late in s.get("stalls", ())
             if at <= end_ns and at + late >= start_ns]
 
 
