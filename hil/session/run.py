@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil.messages import codec
-from hil.session.rt_lease import RealTimeLease
 from hil.messages.heave_hil_pb2 import (
     ArmReply,
     ArmRequest,
@@ -67,6 +66,7 @@ from hil.session.processes import (
     start_emulator,
     stop_all,
 )
+from hil.session.rt_lease import RealTimeLease
 from hil.sim.session import period_of
 from hil.transport import keys
 from hil.transport.config import ZenohEndpoints
