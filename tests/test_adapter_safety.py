@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hil.safety.state_machine import (
     INITIAL,
@@ -220,3 +222,33 @@ def test_a_malformed_arm_request_is_refused_with_why_and_queues_nothing():
     queue: list = []
     reply = ArmReply.FromString(answer_arm_request(b"\x0a\xff\xff", True, ArmState.DISARMED, queue, "the next period"))
     assert not reply.accepted and reply.detail.startswith("not a heave_hil.ArmRequest") and queue == []
+
+
+@pytest.mark.parametrize("ahead_periods, refused", [(0.0, False), (1.0, False), (1.01, True), (2000.0, True)])
+def test_a_command_stamped_ahead_of_the_plant_is_refused(ahead_periods, refused):
+    """A command carries the t of the measurement it answers: one stamped later than the plant's clock would
+    hold the deadman off after its sender went silent, by as much as it is ahead."""
+    state = armed(1.0)
+    now = 1.0 + DT
+    state, out = step(CFG, state, SafetyInputs(now, command=CommandIn(now + ahead_periods * DT, U),
+                                               joints=GOOD_Q, pressures_Pa=GOOD_P))
+    assert (out.arm_state is ArmState.SAFE) == refused
+    if refused:
+        assert kinds(out) == ["invalid_input", "safe_entered"] and "ahead of plant t" in out.events[0].detail
+        assert out.u_applied == ZERO_U and state.rejected == 1
+
+
+@settings(max_examples=200)
+@given(stamps=st.lists(st.floats(-5.0, 50.0, allow_nan=False), min_size=1, max_size=20))
+def test_whatever_the_stamps_the_deadman_trips_within_three_periods_of_the_last_command(stamps):
+    """Commands with any stamps, one a period, then silence: the machine is SAFE within the deadman's three periods,
+    plus the one period a stamp may lead, plus a step, of the last command's arrival."""
+    state, now = armed(0.0), 0.0
+    for t_c in stamps:
+        now += DT
+        state, out = step(CFG, state, SafetyInputs(now, command=CommandIn(t_c, U), joints=GOOD_Q, pressures_Pa=GOOD_P))
+    last = now
+    while now < last + 5 * DT - 1e-9:
+        now += DT
+        state, out = step(CFG, state, SafetyInputs(now, joints=GOOD_Q, pressures_Pa=GOOD_P))
+    assert out.arm_state is ArmState.SAFE, (stamps, state)

@@ -148,6 +148,17 @@ def check_command(config: SafetyConfig, cmd: CommandIn) -> str:
     return ""
 
 
+def check_not_ahead(config: SafetyConfig, cmd: CommandIn, now_s: float) -> str:
+    """Why `cmd` is refused for its stamp ("" if not ahead). A command answers a measurement and carries its t, so
+    it is never ahead of the plant's clock; one stamped later would keep the deadman satisfied after its sender
+    went silent (by as much as it is ahead), so more than a period ahead is refused."""
+    ahead_s = cmd.t_s - now_s
+    if ahead_s > config.control_period_s + 1e-9:
+        return (f"header t = {cmd.t_s:.4f} s is {ahead_s:.4f} s ahead of plant t = {now_s:.4f} s (more than one "
+                "period: a command carries the t of the measurement it answers)")
+    return ""
+
+
 def arms(state: SafetyState, operator: OperatorRequest | None, controller_alive: bool) -> bool:
     """Whether this operator request arms the machine (and so clears the controller latch)."""
     return operator is OperatorRequest.ARM and controller_alive and state.arm is not ArmState.ARMED
@@ -221,7 +232,8 @@ def step(config: SafetyConfig, state: SafetyState, inp: SafetyInputs) -> tuple[S
     latch = latch_after_request(state, op, inp.controller_alive)  # an arm or a disarm forgets the controller
 
     if inp.command is not None:
-        why = check_command(config, inp.command) or inp.refusal or check_sender(latch, inp.command)
+        why = (check_command(config, inp.command) or check_not_ahead(config, inp.command, inp.now_s) or inp.refusal
+               or check_sender(latch, inp.command))
         if why:
             rejected += 1
             detail = f"command seq {inp.command.seq} refused ({rejected} so far): {why}"
@@ -285,6 +297,6 @@ def config_for(setup) -> SafetyConfig:
 
 __all__ = [
     "ArmState", "OperatorRequest", "SafetyConfig", "CommandIn", "SafetyInputs", "SafetyEvent", "SafetyState",
-    "SafetyOutput", "INITIAL", "ZERO_U", "arms", "boot_text", "check_command", "check_sender", "check_limits",
+    "SafetyOutput", "INITIAL", "ZERO_U", "arms", "boot_text", "check_command", "check_not_ahead", "check_sender", "check_limits",
     "latch_after_request", "step", "config_for",
 ]

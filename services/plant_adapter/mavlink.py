@@ -98,6 +98,7 @@ class MavlinkPlant:
         received_ns = time.time_ns()
         refused = safety.check_command(self.config, cmd)
         with self.lock:
+            refused = refused or safety.check_not_ahead(self.config, cmd, self.svc.now_s)  # never forwarded at once
             self.commands.append(cmd)
             self.commands_since_sample += 1
             latch = self.safety.controller_boot
