@@ -16,6 +16,7 @@ liveliness is gone is waited for no more: its last state goes stale.
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -239,8 +240,11 @@ def run(svc: Service) -> None:
                 newest[int(round(msg.header.t / svc.period_s))] = msg
         return on_state
 
-    on_platform = state_input("platform", PLATFORM_STREAM, codec.platform_in, latest)
-    on_target = state_input("target", TARGET_STREAM, target_in, latest_target)
+    s = svc.setup  # each platform's state within what that platform can do (codec.platform_in)
+    on_platform = state_input("platform", PLATFORM_STREAM,
+                              functools.partial(codec.platform_in, limits=s.envelope.limits()), latest)
+    on_target = state_input("target", TARGET_STREAM, functools.partial(
+        target_in, limits=s.target.envelope.limits() if s.target is not None else None), latest_target)
 
     def on_target_gone(_key: str) -> None:
         ctl.target_alive = False  # its states stop: the ticks go on without them, and the last one goes stale
@@ -276,10 +280,10 @@ def run(svc: Service) -> None:
         real_time(svc, box, ctl, latest)
 
 
-def target_in(payload, stream: str = TARGET_STREAM) -> PlatformState:
+def target_in(payload, stream: str = TARGET_STREAM, limits=None) -> PlatformState:
     """A target/state as the controller takes it: a platform state of that stream (codec.platform_in) with its whole
     pose, velocity and acceleration (the followed point needs them); codec.BadInput naming what is wrong otherwise."""
-    msg = codec.platform_in(payload, stream)
+    msg = codec.platform_in(payload, stream, limits)
     if len(msg.position) != 3 or len(msg.orientation_rpy) != 3 or len(msg.velocity) != 6 or len(msg.acceleration) != 6:
         raise codec.BadInput("a target/state needs its pose, velocity and acceleration (3, 3, 6, 6 values)")
     return msg

@@ -1,6 +1,7 @@
 """hil.messages: generated code, FileDescriptorSets, name resolution, helpers."""
 
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -172,3 +173,36 @@ def test_the_event_throttle_lets_a_burst_out_then_one_per_second_of_session_time
     said = [t for t in (0.0, 0.1, 0.2, 0.3, 0.4, 1.0, 1.3, 2.5, 2.6) if th.admit("invalid_input", t)]
     assert said == [0.0, 0.1, 0.2, 1.0, 2.5]  # 3 at once, then one token per second
     assert th.held == 4 and all(th.admit("safe_entered", 0.0) for _ in range(10))  # other kinds: never held
+
+
+def test_a_platform_state_beyond_what_its_platform_can_do_is_refused_naming_the_dof():
+    """platform_in with the platform's limits: anything up to BEYOND_ENVELOPE_FACTOR x a limit is taken (every
+    motion a generator publishes was checked against the envelope), anything past it is a sender's fault."""
+    from hil.messages import codec
+    from platform_motion.envelope import EM1500_ENVELOPE
+
+    limits, f = EM1500_ENVELOPE.limits(), codec.BEYOND_ENVELOPE_FACTOR
+
+    def state(**fields) -> bytes:
+        msg = messages.PlatformState(header=messages.make_header(1.0, 1, "b", 1, stream="platform/state"),
+                                     position=[0.0] * 3, orientation_rpy=[0.0] * 3, velocity=[0.0] * 6,
+                                     acceleration=[0.0] * 6, leg_length=[1.0] * 6)
+        for name, value in fields.items():
+            if isinstance(value, tuple):
+                getattr(msg, name)[value[0]] = value[1]
+            else:
+                setattr(msg, name, value)
+        return msg.SerializeToString()
+
+    at_limit = state(position=(2, 0.3), orientation_rpy=(1, limits[4].position), velocity=(0, 0.4),
+                     acceleration=(5, 1.5), heave=0.3, heave_rate=0.5, heave_accel=2.5)
+    assert codec.platform_in(at_limit, limits=limits).position[2] == 0.3
+    for fields, why in (({"position": (2, 1.01 * f * 0.3)}, "heave position 0.4545 m is beyond 1.5 x"),
+                        ({"orientation_rpy": (1, -1.0)}, "pitch position -1 rad"),
+                        ({"velocity": (3, 2.0)}, "roll velocity 2 rad/s"),
+                        ({"acceleration": (0, 1e6)}, "surge acceleration 1e+06 m/s^2"),
+                        ({"heave": 1e3}, "heave 1000 m is beyond"), ({"heave_rate": -0.8}, "heave_rate -0.8 m/s")):
+        bad = state(**fields)
+        with pytest.raises(codec.BadInput, match=re.escape(why)):
+            codec.platform_in(bad, limits=limits)
+        codec.platform_in(bad)  # without limits: shape and finiteness only

@@ -296,12 +296,17 @@ def test_the_controller_takes_only_a_whole_target_state_of_its_own_stream():
     good = codec.platform_state(codec.header(7.0, 1400, "b", 1, "target/state"), st, "", False)
     # What the service decodes is what hil sim computes, to the bit.
     assert target_sample_of_message(target.point_m, target_in(good)) == target_sample(target.point_m, 7.0, st)
+    assert target_in(good, limits=target.envelope.limits()).position[2] == st.pose.z_m  # within its platform's limits
     other = codec.platform_state(codec.header(7.0, 1400, "b", 1, "platform/state"), st, "", False)
     no_pose = PlatformState.FromString(good)
     for name in ("position", "orientation_rpy", "velocity", "acceleration"):
         no_pose.ClearField(name)
     nan = PlatformState.FromString(good)
     nan.position[2] = math.nan
+    far = PlatformState.FromString(good)
+    far.position[2] = 10.0  # m: no platform of ours heaves so far
+    with pytest.raises(codec.BadInput, match="heave position 10 m is beyond"):
+        target_in(far.SerializeToString(), limits=target.envelope.limits())
     for bad, why in ((other, "platform/state"), (no_pose.SerializeToString(), "pose"),
                      (nan.SerializeToString(), "not finite"),
                      (b"\xff\xfe garbage", None)):

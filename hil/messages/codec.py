@@ -202,9 +202,18 @@ _PLATFORM_SHAPES = (("position", (0, 3)), ("orientation_rpy", (0, 3)), ("velocit
                     ("leg_length", (6,)))
 
 
-def platform_in(payload: bytes, stream: str = "platform/state") -> PlatformState:
-    """A platform state as an input takes it: its header names `stream`, its vectors have their shapes and
-    every number is finite; BadInput naming what is wrong otherwise (a fault, a hostile or foreign sender)."""
+# Beyond its platform's envelope by half again: no motion it was checked for, a sender's fault (every motion a
+# generator publishes was checked against the envelope before it moved; the margin keeps a check's edge clear).
+BEYOND_ENVELOPE_FACTOR = 1.5
+_DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+_DOF_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+
+
+def platform_in(payload: bytes, stream: str = "platform/state", limits=None) -> PlatformState:
+    """A platform state as an input takes it: its header names `stream`, its vectors have their shapes, every
+    number is finite and, with `limits` (the platform's six DofLimits, platform_motion.Envelope.limits()), none is
+    beyond BEYOND_ENVELOPE_FACTOR x its limit; BadInput naming what is wrong otherwise (a fault, a hostile or
+    foreign sender)."""
     check_stream(payload, stream)
     try:
         msg = PlatformState.FromString(payload)
@@ -223,7 +232,31 @@ def platform_in(payload: bytes, stream: str = "platform/state") -> PlatformState
         bad = [v for v in getattr(msg, name) if not math.isfinite(v)]
         if bad:
             raise BadInput(f"{name} holds {bad[0]}, not finite")
+    if limits is not None:
+        why = _beyond(msg, limits)
+        if why:
+            raise BadInput(why)
     return msg
+
+
+def _beyond(msg: PlatformState, limits) -> str:
+    """The first value of `msg` beyond BEYOND_ENVELOPE_FACTOR x its DOF's limit ("" if none)."""
+    f = BEYOND_ENVELOPE_FACTOR
+    quantities = (("position", (*msg.position, *msg.orientation_rpy), ""), ("velocity", msg.velocity, "/s"),
+                  ("acceleration", msg.acceleration, "/s^2"))
+    for quantity, values, per in quantities:
+        for dof, unit, lim, value in zip(_DOFS, _DOF_UNITS, limits, values):
+            limit = getattr(lim, quantity)
+            if abs(value) > f * limit:
+                return (f"{dof} {quantity} {value:.6g} {unit}{per} is beyond {f:g} x the platform's limit "
+                        f"{limit:.6g} {unit}{per}: not a motion it can make")
+    for name, quantity, per in (("heave", "position", ""), ("heave_rate", "velocity", "/s"),
+                                ("heave_accel", "acceleration", "/s^2")):
+        limit = getattr(limits[2], quantity)
+        if abs(getattr(msg, name)) > f * limit:
+            return (f"{name} {getattr(msg, name):.6g} m{per} is beyond {f:g} x the platform's limit {limit:.6g} m{per}: "
+                    "not a motion it can make")
+    return ""
 
 
 def message_in(payload: bytes, stream: str, cls):

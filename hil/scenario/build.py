@@ -47,6 +47,7 @@ class TargetSetup:
 
     profile: pm.HeaveProfile
     geometry: pm.StewartGeometry
+    envelope: pm.Envelope  # its limits: what a target/state may carry (hil.messages.codec.platform_in)
     point_m: tuple[float, float]  # on the second deck: x, z from its rotation centre
     follow: FollowParams
     name: str  # the profile's name, as platform/state's `profile` carries it
@@ -246,7 +247,7 @@ def target_setup(loaded: LoadedScenario, rig: Rig) -> TargetSetup | None:
                              end_s=sc.duration_s)
     if violation is not None:
         raise ConfigError(loaded.source, "target.spec", f"beyond the {t.geometry} envelope: {violation.describe()}")
-    return TargetSetup(profile, geometry, (float(t.point_m[0]), float(t.point_m[1])),
+    return TargetSetup(profile, geometry, PLATFORM_ENVELOPE[t.geometry], (float(t.point_m[0]), float(t.point_m[1])),
                        FollowParams(t.stale_after_s, t.stale_hold_s, t.resume_s), spec_name(t.spec))
 
 

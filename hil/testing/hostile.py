@@ -28,6 +28,7 @@ from hil.messages import PlantMeasurement, PlatformState, ValveCommand, codec, m
 from hil.messages.heave_hil_pb2 import Health, SessionStart, Setpoint, Tick
 from hil.messages.throttle import THROTTLE_BURST, THROTTLE_S
 from hil.safety.state_machine import SafetyConfig, check_command
+from platform_motion.envelope import EM1500_ENVELOPE
 
 HOSTILE_U = 0.7771  # a valve value no controller of this scenario sends: found in plant/state only if applied
 INTRUDER_BOOT = "intruder"
@@ -138,6 +139,10 @@ def _raises(check, *args) -> bool:
     return False
 
 
+# The floods go to sessions of the paper's rig, on the EM1500: a platform/state beyond its limits is refused.
+PLATFORM_LIMITS = EM1500_ENVELOPE.limits()
+
+
 def _refuses(service: str, key: str, payload: bytes) -> bool:
     if service == "recorder":
         if key in _HEADERLESS:
@@ -154,7 +159,7 @@ def _refuses(service: str, key: str, payload: bytes) -> bool:
         # adapter SAFE it is merely not applied, so it is no rejection a tally can count on)
         return bool(check_command(_COMMAND_RULE, codec.command_in(payload)[0]))
     if key == "platform/state":
-        return _raises(codec.platform_in, payload, key)
+        return _raises(codec.platform_in, payload, key, PLATFORM_LIMITS)
     if key == "plant/measurement":
         return _raises(codec.measurement_in, payload)
     if key == "lockstep/tick":

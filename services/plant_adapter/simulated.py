@@ -216,6 +216,7 @@ def run(svc: Service) -> None:
     gaps = {"command": SeqTracker(), "platform": SeqTracker()}
     ticks = LockstepRun(svc, plant) if svc.time_mode == "lockstep" else None
     inputs = ticks.join if ticks is not None else box  # lockstep: a tick runs in the callback completing it
+    platform_limits = svc.setup.envelope.limits()  # a platform/state beyond them is refused (codec.platform_in)
 
     def on_command(r) -> None:
         cmd, mseq = codec.command_in(r.payload)
@@ -227,7 +228,7 @@ def run(svc: Service) -> None:
 
     def on_platform(r) -> None:
         try:
-            msg = codec.platform_in(r.payload, PLATFORM_STREAM)
+            msg = codec.platform_in(r.payload, PLATFORM_STREAM, platform_limits)
         except codec.BadInput as exc:  # never into the plant: the last good one stands, late is counted
             svc.refuse(PLATFORM_STREAM, str(exc))
             return
