@@ -189,9 +189,13 @@ def check_link_cut(lab, manifest: Path, session: str, arm_config: str | None = N
     lab.net.link_up("rig")
     up.wait_line(r"^plant ready again", 20)  # reconnected by itself
     t_ready = float(up.wait_line(r"^progress t=([0-9.]+)", 30).group(1))
-    arm = lab.hil("ops", "arm", "--connect", lab.endpoint(), "--session", session,
-                  *(["--zenoh-config", arm_config] if arm_config else []))
-    assert arm.finish(30) == 0, arm.output()
+    for attempt in range(3):  # a query sent while the router still routes to the plant's old link finds no one:
+        arm = lab.hil("ops", "arm", "--connect", lab.endpoint(), "--session", session,  # the operator asks again
+                      *(["--zenoh-config", arm_config] if arm_config else []))
+        code = arm.finish(30)
+        if code != 3 or "no plant adapter answered" not in arm.output():
+            break
+    assert code == 0, arm.output()
     assert "armed" in arm.output()
     code = up.finish(90)
     # The cut is no plan of the scenario: hil up's verdict says so and fails the session, and nothing else
