@@ -122,6 +122,9 @@ def test_cpu_auto_resolves_on_the_services_own_host():
 def test_start_order_follows_dependencies():
     assert start_levels(["controller", "plant", "platform", "recorder"]) == [["recorder"], ["plant", "platform"],
                                                                            ["controller"]]
+    # ship to ship: the target's generator at the platform's level, before the controller that follows it
+    assert start_levels(["controller", "target", "plant", "platform", "recorder"]) == [
+        ["recorder"], ["plant", "platform", "target"], ["controller"]]
     assert start_levels(["controller"]) == [["controller"]]
 
 
@@ -132,6 +135,7 @@ def test_start_order_follows_dependencies():
     ("controller", RestartPolicy("on-failure", 2), -15, 0, True, False),  # asked to stop
     ("plant", RestartPolicy("on-failure", 5), 1, 0, False, False),  # actuators: never
     ("platform", RestartPolicy("on-failure", 5), -9, 0, False, False),
+    ("target", RestartPolicy("on-failure", 5), 1, 0, False, False),  # the second platform's: never either
 ])
 def test_restart_policy(service, asked, code, restarts, stopping, expected):
     assert should_restart(effective_policy(service, asked), code, restarts, stopping) is expected
@@ -144,6 +148,65 @@ def test_service_argv_refuses_what_is_not_a_service_flag():
     with pytest.raises(PolicyError, match="flag '--exec' is not allowed"):
         service_argv("py", "plant", ["--exec", "rm"])
     assert restarted_out("out/lab.mcap", 2) == "out/lab.restart2.mcap"
+
+
+SHIP_TO_SHIP = patched(("hosts", "ctl", "services"), ["controller", "platform", "target"])
+
+
+def test_a_ship_to_ship_manifest_places_the_target_as_hil_run_starts_it():
+    """"target" is a service a manifest may place: the target's generator's module, the session's flags
+    as every service's, never restarted, and in real time scheduled as the platform's generator is."""
+    from hil.launch.up import service_flags
+    from hil.session.scheduling import rt_flags
+
+    m = parse_manifest(SHIP_TO_SHIP, "m.toml")
+    assert m.placements["target"].host == "ctl" and m.placements["target"].restart == RestartPolicy("never", 0)
+    assert service_flags(m, "target") == service_flags(m, "platform")  # same host, same session: same flags
+    argv = service_argv("py", "target", service_flags(m, "target"))
+    assert argv[:3] == ["py", "-m", "services.target_generator"]
+    real_time = patched(("session", "time_mode"), "real-time")
+    real_time["hosts"]["ctl"]["services"] = ["controller", "platform", "target"]
+    m = parse_manifest(real_time, "m.toml")
+    assert m.placements["target"].rt_flags == m.placements["platform"].rt_flags == tuple(rt_flags("platform"))
+    assert m.placements["target"].rt_flags == ("--rt-priority", "45", "--cpu", "auto")  # a notch below the loop
+    real_time["services"] = {"target": {"restart": "on-failure"}}
+    with pytest.raises(ConfigError, match=r"m.toml: services.target.restart: target drives actuators"):
+        parse_manifest(real_time, "m.toml")
+
+
+def test_the_target_is_placed_exactly_when_the_scenario_is_ship_to_ship():
+    from hil.launch.manifest import check_target_placement
+
+    check_target_placement(parse_manifest(SHIP_TO_SHIP, "m.toml"), "ship-to-ship", True)
+    check_target_placement(parse_manifest(GOOD, "m.toml"), "paper-c", False)
+    with pytest.raises(ConfigError, match=r"^m.toml: hosts: no host runs target: scenario 'ship-to-ship' is ship "
+                                          r"to ship \(\[target\]\) and needs the target's generator"):
+        check_target_placement(parse_manifest(GOOD, "m.toml"), "ship-to-ship", True)
+    with pytest.raises(ConfigError, match=r"^m.toml: hosts.ctl.services: service 'target' placed, but scenario "
+                                          r"'paper-c' has no \[target\]"):
+        check_target_placement(parse_manifest(SHIP_TO_SHIP, "m.toml"), "paper-c", False)
+
+
+@pytest.mark.parametrize("scenario, services, message", [
+    ("ship-to-ship", ["controller", "platform"], "hosts: no host runs target: scenario 'ship-to-ship'"),
+    ("paper-c", ["controller", "platform", "target"], "hosts.ctl.services: service 'target' placed, but scenario "
+                                                      "'paper-c' has no [target]"),
+])
+def test_hil_up_refuses_a_target_placement_that_does_not_fit_its_scenario_in_one_line(tmp_path, scenario, services,
+                                                                                      message):
+    """Before anything is joined or started (the operator's endpoint is a closed port): exit 2, one line."""
+    import json
+
+    from hil_process import hil_in_process
+
+    path = tmp_path / "m.toml"
+    path.write_text(f'[session]\nname = "s2s"\nscenario = "{scenario}"\ntime_mode = "lockstep"\n'
+                    f'[operator]\nconnect = ["tcp/127.0.0.1:9"]\n'
+                    f'[hosts.ops]\nconnect = ["tcp/127.0.0.1:9"]\nservices = ["recorder", "plant"]\n'
+                    f'[hosts.ctl]\nconnect = ["tcp/127.0.0.1:9"]\nservices = {json.dumps(services)}\n')
+    done = hil_in_process("up", str(path))
+    assert done.returncode == 2 and done.stdout == "", done.stdout + done.stderr
+    assert done.stderr.startswith(f"hil up: {path}: {message}") and done.stderr.count("\n") == 1, done.stderr
 
 
 def test_protocol_round_trip_and_errors():

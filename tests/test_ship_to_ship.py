@@ -1,21 +1,26 @@
 """Ship to ship: the tool point follows a point on a second platform (its own generator service, target/state).
 
 The pure follower (crane_controller.target_follow) analytically; `hil sim`'s compiled loop against the Python loop,
-and a lockstep `hil run` against `hil sim`, bit for bit; a stale target (a dropout of target/state, a killed target
+and a lockstep `hil run` and `hil up` (one host, one agent) against `hil sim`, bit for bit; a stale target (a dropout of target/state, a killed target
 generator) held, then the move ended with events and no step; a target profile beyond its platform's envelope
 refused before anything moves; `hil review` of a short recording. Real processes on loopback; no sleeps.
 """
 from __future__ import annotations
 
+import json
 import math
 import os
+import re
 import signal
+import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
-from hil_process import ROOT, HilProcess
-from test_services_lockstep import run_hil
+from hil_process import ROOT, HilProcess, LineProcess, hil_in_process
+from test_services_lockstep import DATA_FIELDS, fields, run_hil, same
 
 from crane_controller.target_follow import (
     ENDED,
@@ -151,13 +156,19 @@ def test_the_compiled_loop_plays_ship_to_ship_as_the_python_loop_bit_for_bit():
 
 
 @pytest.fixture(scope="module")
-def lockstep_and_sim(tmp_path_factory):
+def sim_recording(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("s2s-sim") / "sim.mcap"
+    code, said, err = run_hil("sim", "ship-to-ship", "--out", str(out), "--quiet", *SHORT)
+    assert code == 0, said + err
+    return out
+
+
+@pytest.fixture(scope="module")
+def lockstep_and_sim(tmp_path_factory, sim_recording):
     out = tmp_path_factory.mktemp("s2s")
     code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--out", str(out / "ls.mcap"), *SHORT)
     assert code == 0 and "600/600 ticks" in said, said + err
-    code, said, err = run_hil("sim", "ship-to-ship", "--out", str(out / "sim.mcap"), "--quiet", *SHORT)
-    assert code == 0, said + err
-    return out / "ls.mcap", out / "sim.mcap"
+    return out / "ls.mcap", sim_recording
 
 
 @pytest.mark.slow
@@ -186,6 +197,67 @@ def test_review_shows_the_relative_motion_and_the_residual(lockstep_and_sim, tmp
     ratio = float(values["S2S_relative_error_rms_mm"]) / float(values["S2S_relative_motion_rms_mm"])
     assert float(values["S2S_error_over_motion"]) == pytest.approx(ratio, rel=1e-5)
     assert (tmp_path / "ship_to_ship_relative.png").stat().st_size > 10_000
+
+
+TARGET_FIELDS = ("position", "orientation_rpy", "velocity", "acceleration", "leg_length", "header.t")
+
+
+def _one_host_manifest(tmp_path: Path, endpoint: str, out: Path) -> Path:
+    """Ship to ship on one host ("h1", loopback) under one agent: the target's generator placed like the others."""
+    path = tmp_path / "s2s.toml"
+    path.write_text(f'[session]\nname = "s2s-up"\nscenario = "ship-to-ship"\ntime_mode = "lockstep"\n'
+                    f'set = {json.dumps([item for item in SHORT if item != "--set"])}\n'
+                    f'[operator]\nconnect = ["{endpoint}"]\n[routers.lab]\nhost = "h1"\nlisten = ["{endpoint}"]\n'
+                    f'[hosts.h1]\nconnect = ["{endpoint}"]\n'
+                    f'services = ["recorder", "platform", "target", "plant", "controller"]\n'
+                    f'[services.recorder]\nout = "{out}"\n')
+    return path
+
+
+@pytest.mark.slow
+def test_hil_up_places_the_targets_generator_and_plays_ship_to_ship_as_hil_sim(sim_recording, tmp_path, free_port):
+    """`hil up` of a ship-to-ship manifest in lockstep (a router, one agent, loopback): the agent starts the target's
+    generator, `hil status` lists it, the controller's ticks wait for its states as under `hil run`, and the
+    recording is `hil sim`'s bit for bit, target/state with every seq."""
+    endpoint, out = f"tcp/127.0.0.1:{free_port()}", tmp_path / "up.mcap"
+    manifest = _one_host_manifest(tmp_path, endpoint, out)
+    procs = [LineProcess([sys.executable, "-m", "hil.transport.router", "--listen", endpoint, "--lease-ms", "1000",
+                          "--site", "lab"])]
+    try:
+        procs[0].wait_line(r"^ready ", 30)
+        procs.append(LineProcess([sys.executable, "-m", "hil.cli.main", "agent", "--host", "h1", "--connect", endpoint,
+                                  "--log-dir", str(tmp_path / "agent")]))
+        procs[1].wait_line(r"^ready agent ", 30)
+        status = hil_in_process("status", "--manifest", str(manifest), "--window-s", "0.2")
+        assert "target not started" in status.stdout + status.stderr, status.stdout + status.stderr  # placed, known
+        code, said, err = run_hil("up", str(manifest))
+    finally:
+        for proc in reversed(procs):  # the agent on SIGTERM stops whatever it still runs
+            proc.process.terminate()
+            try:
+                proc.process.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.process.kill()
+                proc.process.wait(10)
+    assert code == 0 and "600/600 ticks" in said, said + err
+    assert re.search(r"^started target on h1 pid=\d+$", said, re.M), said
+    assert "lockstep_timeout" not in said, said
+    up, sim = open_recording(out), open_recording(sim_recording)
+    target = up.stream("hil/local/target/state")
+    assert list(target["header.seq"]) == list(range(len(target))) and len(target) >= 600  # every seq, none twice
+    for stream, names in {"target/state": TARGET_FIELDS, "platform/state": TARGET_FIELDS}.items():
+        a, b = up.stream(f"hil/local/{stream}"), sim.stream(f"hil/local/{stream}")
+        assert len(b) == 600, stream
+        for name in names:
+            assert np.array_equal(np.asarray(a[name])[:600], np.asarray(b[name])), f"{stream}.{name}"
+    for stream in DATA_FIELDS:
+        a, b = fields(out, stream), fields(sim_recording, stream)
+        assert list(a["header.seq"]) == list(range(600)), stream
+        for name in a:
+            if name == "header.seq" or stream == "plant/measurement" and name == "arm_state":
+                continue
+            assert same(a[name], b[name]), f"{stream}.{name} differs from hil sim"
+    assert np.max(np.abs(np.asarray(target["position"])[:600])) > 1e-4  # the target moves: the test can fail
 
 
 STOP_S = 2.0  # the SIGSTOP's length, under the tick timeout below

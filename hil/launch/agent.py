@@ -7,8 +7,8 @@ It publishes every start, exit, restart and stop on ``hil/@agent/<host>/events``
 
 Each service runs as ``python -m services.<module>`` in its own process group, its output in
 ``<log-dir>/<session>-<service>.log``. Restart policy per service (hil.launch.policy): "never"
-or "on-failure" within a budget; the plant adapter and the platform generator are never
-restarted automatically, whatever the request says. SIGTERM stops every child, then the agent.
+or "on-failure" within a budget; the plant adapter and the platform generators (the crane's and, ship
+to ship, the target's) are never restarted automatically, whatever the request says. SIGTERM stops every child, then the agent.
 
 A service started with real-time scheduling (``--rt-priority``) needs this host's real-time lease
 (hil.session.rt_lease), as `hil run --rt-priority` does: the agent takes it for the session at its first

@@ -19,7 +19,7 @@ service missing or placed twice: a `ConfigError` naming the file and the key)::
 
     [hosts.ops]                   # every host runs `hil agent --host ops`
     connect = ["tcp/10.0.0.1:7447"]
-    services = ["recorder"]
+    services = ["recorder"]       # and "target" somewhere when the scenario is ship to ship ([target])
 
     [services.recorder]           # optional per-service options
     out = "out/lab.mcap"
@@ -39,7 +39,7 @@ from typing import Literal
 
 from hil.config import ConfigError
 from hil.config.typed import load_toml_file, load_typed
-from hil.launch.policy import ACTUATOR_SERVICES, SERVICE_NAMES, RestartPolicy
+from hil.launch.policy import ACTUATOR_SERVICES, SERVICE_NAMES, SESSION_SERVICES, TARGET, RestartPolicy
 from hil.session.scheduling import rt_flags
 from hil.transport.config import ZenohConfigError, ZenohEndpoints
 from hil.transport.keys import KeyExprError, check_chunk
@@ -174,10 +174,10 @@ def parse_manifest(data: dict, source: str) -> Manifest:
                 raise ConfigError(source, f"hosts.{host_name}.services",
                                   f"service {service!r} is placed twice: on {where[service]!r} and on {host_name!r}")
             where[service] = host_name
-    missing = [s for s in SERVICE_NAMES if s not in where]
+    missing = [s for s in SESSION_SERVICES if s not in where]
     if missing:
         raise ConfigError(source, "hosts", f"no host runs {', '.join(missing)}: every session needs "
-                                           f"{', '.join(SERVICE_NAMES)} (list them in some hosts.NAME.services)")
+                                           f"{', '.join(SESSION_SERVICES)} (list them in some hosts.NAME.services)")
     for service, opts in options.items():
         if service not in SERVICE_NAMES:
             raise ConfigError(source, f"services.{service}",
@@ -199,6 +199,19 @@ def parse_manifest(data: dict, source: str) -> Manifest:
             (opts.out or f"out/{session.name}.mcap") if service == "recorder" else None,
             _rt_flags(service, session, host, opts))
     return Manifest(source, session, operator, routers, hosts, placements)
+
+
+def check_target_placement(m: Manifest, scenario: str, has_target: bool) -> None:
+    """Ship to ship needs the target's generator placed, any other scenario refuses it (the manifest alone
+    cannot tell: whether the scenario has a [target] is the scenario's, after its overrides)."""
+    if has_target and TARGET not in m.placements:
+        raise ConfigError(m.source, "hosts", f"no host runs {TARGET}: scenario {scenario!r} is ship to ship ([target]) "
+                                             f"and needs the target's generator (list \"{TARGET}\" in some "
+                                             "hosts.NAME.services)")
+    if not has_target and TARGET in m.placements:
+        raise ConfigError(m.source, f"hosts.{m.placements[TARGET].host}.services",
+                          f"service {TARGET!r} placed, but scenario {scenario!r} has no [target]: there is no second "
+                          f"platform to move (remove \"{TARGET}\", or run a ship-to-ship scenario)")
 
 
 def _rt_flags(service: str, session: SessionSpec, host: HostSpec, opts: ServiceOptions) -> tuple[str, ...]:

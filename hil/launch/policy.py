@@ -1,11 +1,13 @@
 """What may be started where, in which order, and what is restarted (pure: no processes here).
 
+* Every session runs `SESSION_SERVICES`; ship to ship (a scenario with a [target]) also runs `TARGET`,
+  the second platform's generator, and no other session may (hil.launch.manifest.check_target_placement).
 * Start order follows `DEPENDS_ON`: the recorder first (it must hear everything from the first
-  message), then the platform and the plant adapter, then the controller (the adapter watches
-  the controller's liveliness and arms only once it is there).
+  message), then the platform, the target's generator and the plant adapter, then the controller
+  (the adapter watches the controller's liveliness and arms only once it is there).
 * A service that drives actuators (`ACTUATOR_SERVICES`: the plant adapter, the platform
-  generator) is never restarted automatically, whatever a request says: after a crash an
-  operator decides (docs/architecture.md, "Safety lives in the plant adapter").
+  generator, the target's generator) is never restarted automatically, whatever a request says:
+  after a crash an operator decides (docs/architecture.md, "Safety lives in the plant adapter").
 * An agent builds a service's command line itself, from the service's module and flags of
   `ALLOWED_FLAGS` only: a request names a service, never a program.
 """
@@ -14,15 +16,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from hil.session.processes import (
-    SERVICES as SERVICE_MODULES,  # service name -> its module, as `hil run` starts it
-)
+from hil.session.processes import SERVICES, TARGET_SERVICE, session_services
 
+SERVICE_MODULES = session_services(has_target=True)  # service name -> its module, as `hil run` starts it
 SERVICE_NAMES: tuple[str, ...] = tuple(SERVICE_MODULES)
-ACTUATOR_SERVICES = frozenset({"plant", "platform"})
+SESSION_SERVICES: tuple[str, ...] = tuple(SERVICES)  # what every session needs
+TARGET = TARGET_SERVICE[0]  # ship to ship only: it moves the second platform
+ACTUATOR_SERVICES = frozenset({"plant", "platform", TARGET})
 DEPENDS_ON: dict[str, tuple[str, ...]] = {
     "recorder": (),
     "platform": ("recorder",),
+    TARGET: ("recorder",),  # the platform's level: it feeds the controller as the platform does
     "plant": ("recorder",),
     "controller": ("plant",),
 }

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from hil.config import ConfigError
 from hil.launch import protocol as proto
-from hil.launch.manifest import Manifest, load_manifest
+from hil.launch.manifest import Manifest, check_target_placement, load_manifest
 from hil.launch.policy import restarted_out, start_levels
 from hil.review import metrics as metrics_mod
 from hil.session.processes import STOP_ORDER, SessionFailed, say_line
@@ -159,9 +159,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     from hil.transport.agent_link import AgentClient
 
     setup = build(load_scenario(m.session.scenario, scenario_overrides(m)))  # a bad scenario fails here, not remotely
-    if setup.target is not None:  # its controller would wait for a target/state no manifest can place yet
-        raise UpError(f"{m.source}: scenario {setup.scenario.name!r} is ship to ship ([target]): `hil up` does not "
-                      "place the target's generator yet; run it with `hil run` (docs/ship-to-ship.md)")
+    check_target_placement(m, setup.scenario.name, setup.target is not None)  # ship to ship: its generator placed
     n = int(round(setup.scenario.duration_s / setup.control_dt_s))
     session, mode = m.session.name, m.session.time_mode
     inbox: queue.SimpleQueue = queue.SimpleQueue()
