@@ -203,10 +203,12 @@ TARGET_FIELDS = ("position", "orientation_rpy", "velocity", "acceleration", "leg
 
 
 def _one_host_manifest(tmp_path: Path, endpoint: str, out: Path) -> Path:
-    """Ship to ship on one host ("h1", loopback) under one agent: the target's generator placed like the others."""
+    """Ship to ship on one host ("h1", loopback) under one agent: the target's generator placed like the others.
+    The session is `hil sim`'s ("local"): its streams' keys are the same."""
     path = tmp_path / "s2s.toml"
-    path.write_text(f'[session]\nname = "s2s-up"\nscenario = "ship-to-ship"\ntime_mode = "lockstep"\n'
+    path.write_text(f'[session]\nname = "local"\nscenario = "ship-to-ship"\ntime_mode = "lockstep"\n'
                     f'set = {json.dumps([item for item in SHORT if item != "--set"])}\n'
+                    'tick_timeout_s = 10.0\n'  # a service starved on a loaded host waits, never ends the run
                     f'[operator]\nconnect = ["{endpoint}"]\n[routers.lab]\nhost = "h1"\nlisten = ["{endpoint}"]\n'
                     f'[hosts.h1]\nconnect = ["{endpoint}"]\n'
                     f'services = ["recorder", "platform", "target", "plant", "controller"]\n'
