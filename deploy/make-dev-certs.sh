@@ -9,7 +9,7 @@
 #   <role>.pem, <role>.key         one client certificate per role, CN = role (used with --mtls)
 #   users.txt                      the router's user:password dictionary, random passwords
 #   router.json5, <role>.json5     deploy/zenoh/*-secure.json5 rendered for this directory
-# Roles: controller platform plant recorder operator agent.
+# Roles: controller platform target plant recorder operator agent.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 out="$here/dev-certs"; san=""; mtls=false; days=30
@@ -24,7 +24,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 command -v openssl >/dev/null || { echo "make-dev-certs: openssl is not installed (apt-get install openssl)" >&2; exit 1; }
-roles="controller platform plant recorder operator agent"
+roles="controller platform target plant recorder operator agent"
 mkdir -p "$out"; out="$(cd "$out" && pwd)"
 umask 077  # private keys and passwords readable by their owner only
 

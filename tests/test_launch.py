@@ -322,3 +322,20 @@ def test_an_agent_holds_the_hosts_real_time_lease_for_one_session_at_a_time(tmp_
         RealTimeLease("next", lease).acquire().release()
     finally:
         agent.stop_everything(timeout_s=5.0)
+
+
+def test_every_service_hil_up_can_place_has_a_role_in_the_secure_profile():
+    """A service the agents start must be able to publish its own streams under the secure profile: its user in
+    the router's subjects, a rule for hil/*/<service>/** and its tokens, and a role the dev certificates make."""
+    from pathlib import Path
+
+    from hil.launch.policy import SERVICE_NAMES
+
+    deploy = Path(__file__).resolve().parents[1] / "deploy"
+    router = (deploy / "zenoh" / "router-secure.json5").read_text()
+    roles = next(line for line in (deploy / "make-dev-certs.sh").read_text().splitlines() if line.startswith("roles="))
+    for service in SERVICE_NAMES:
+        assert f'{{ id: "{service}", usernames: ["{service}"] }}' in router, service
+        assert f'"hil/*/{service}/**"' in router and f'"hil/*/@live/{service}"' in router, service
+        assert f'{{ id: "{service}", rules: ["{service}-own"' in router, service
+        assert service in roles.split('"')[1].split(), (service, roles)
