@@ -117,9 +117,13 @@ class Controller:
         """First calls of the control law (caches, dispatch) on a throw-away state, before readiness."""
         import platform_motion as pm
         from hil.plant import model as plant_model
-        from hil.sim.loop import deck_truth, make_noise, sense_period
+        from hil.session.heartbeat import preparing
+        from hil.sim.loop import deck_truth, make_noise, sense_period, warm_leg_feedback
 
         s = self.svc.setup
+        if s.mru is None:  # the deck from the legs: their solver, before readiness (said if a cold cache compiles it)
+            with preparing(NAME, "compiling the leg feedback's solver"):
+                warm_leg_feedback(s)
         plat = pm.platform_state_at(s.profile, s.platform_geometry, 0.0)
         meas = sense_period(s, make_noise(s), 0.0, plant_model.initial_state(s.plant_packed, s.initial_q), (0.0,) * 3,
                             True, plat.heave_m, plat.heave_accel_mps2, plat.leg_lengths_m, deck_truth=deck_truth(plat))

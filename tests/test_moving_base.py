@@ -25,6 +25,7 @@ from hil.plant.model import (
     truth,
 )
 from hil.plant.params import load_rig
+from hil.scenario.build import build
 from hil.scenario.schema import load_scenario
 from hil.sim.session import simulate
 
@@ -301,3 +302,17 @@ def test_the_controllers_leg_feedback_gives_back_the_pose_the_legs_were_made_fro
                                    pm.forward_kinematics(g, noisy, guess=pose).as_tuple(), rtol=0, atol=1e-9)
     with pytest.raises(pm.ForwardKinematicsError, match="no pose"):
         pose_from_leg_lengths(g, [float("nan")] + list(legs[1:]), pm.Pose())
+
+
+def test_warming_the_leg_feedback_reaches_its_solver_and_measures_the_tilt_it_was_given():
+    """The controller warms the leg feedback before readiness: a level pose never reaches the numba solver, so the
+    warm-up's tilted pose must (its dispatcher then holds a compiled signature), and it reads that tilt back."""
+    from hil.sim import leg_feedback
+    from hil.sim.loop import WARM_TILT, measured_deck, warm_leg_feedback
+
+    setup = build(load_scenario("paper-c-pitch", ["duration_s=0.05"]))
+    warm_leg_feedback(setup)
+    assert leg_feedback._newton.signatures  # compiled (or loaded from the cache) by the warm-up
+    surge, _heave, pitch = measured_deck(setup.platform_geometry, pm.leg_lengths(setup.platform_geometry, WARM_TILT),
+                                         WARM_TILT)
+    assert surge == pytest.approx(WARM_TILT.x_m, abs=1e-9) and pitch == pytest.approx(WARM_TILT.pitch_rad, abs=1e-9)

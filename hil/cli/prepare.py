@@ -20,7 +20,7 @@ def prepare(scenario: str = "paper-c", say=print) -> dict[str, float]:
     from hil.mavlink import dialect
     from hil.scenario.build import build
     from hil.scenario.schema import load_scenario
-    from hil.sim.loop import warm_plant
+    from hil.sim.loop import warm_leg_feedback, warm_plant
     from hil.sim.session import simulate
 
     took: dict[str, float] = {}
@@ -33,7 +33,9 @@ def prepare(scenario: str = "paper-c", say=print) -> dict[str, float]:
         (say if took[name] < SLOW_S else print)(f"prepared {name} in {took[name]:.1f} s")
 
     loaded = load_scenario(scenario, ["duration_s=0.05"])
-    timed("the plant's kernels", lambda: warm_plant(build(loaded)))  # the services' plant, the rig emulator's
+    setup = build(loaded)
+    timed("the plant's kernels", lambda: warm_plant(setup))  # the services' plant, the rig emulator's
+    timed("the leg feedback's solver", lambda: warm_leg_feedback(setup))  # a tilting deck's, in the controller
     timed("the compiled sim loop", lambda: simulate(loaded, None))  # hil sim
     timed("the MAVLink dialect", dialect.module)
     return took

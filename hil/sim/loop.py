@@ -226,6 +226,16 @@ def warm_plant(setup: SessionSetup) -> None:
         plant_model.truth(setup.plant_packed, state, 0.0)
 
 
+# A tilted deck: the leg feedback's forward kinematics (a numba kernel), never reached by a level pose.
+WARM_TILT = pm.Pose(x_m=1e-3, pitch_rad=1e-3)
+
+
+def warm_leg_feedback(setup: SessionSetup) -> None:
+    """The leg feedback's solver (hil.sim.leg_feedback) compiled or loaded before a session's clock runs: a level
+    start never calls it, so a pitching scenario would compile it (~7 s on a cold cache) at its first tilted tick."""
+    measured_deck(setup.platform_geometry, pm.leg_lengths(setup.platform_geometry, WARM_TILT), WARM_TILT)
+
+
 def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float], None] | None = None) -> SimResult:
     sc = setup.scenario
     unplayable = process_only_events(setup.loaded)
