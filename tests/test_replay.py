@@ -169,3 +169,18 @@ def test_controller_replay_of_a_pitching_surging_deck_matches_the_recorded_comma
     pitch_rad = [m.orientation_rpy[1] for m in open_recording(path).stream("hil/local/platform/state").messages]
     surge_m = [m.position[0] for m in open_recording(path).stream("hil/local/platform/state").messages]
     assert max(map(abs, pitch_rad)) > 0.01 and max(map(abs, surge_m)) > 0.01  # the deck did pitch and surge
+
+
+def test_controller_replay_of_a_deck_read_from_the_mru_matches_the_recorded_commands(tmp_path):
+    """platform.motion_source = "mru": the controller took the deck from the recorded MRU readings (plant/measurement),
+    not from the platform's legs; the replay gives it the same readings, so the re-run controller's commands equal
+    the recorded ones exactly."""
+    path = tmp_path / "mru.mcap"
+    simulate(load_scenario("paper-c-pitch-mru-high-grade", ["duration_s=2.0", "platform.spec.ramp_s=1.0"]), path)
+    readings = [tuple(m.mru) for m in open_recording(path).stream("hil/local/plant/measurement").messages]
+    assert readings and all(len(r) == 6 for r in readings) and len(set(readings)) > 100  # the readings moved
+    result = replay_controller(path)
+    assert result.compared == result.replayed == 400
+    assert result.max_abs == 0.0
+    # and it does read them: taking the deck from the legs instead gives other commands
+    assert replay_controller(path, ['platform.motion_source="legs"']).max_abs > 1e-9
