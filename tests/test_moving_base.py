@@ -110,6 +110,25 @@ def test_deck_turning_about_joint1_gives_the_payload_the_analytic_forcing(params
     assert qdd[3] == pytest.approx(eq24, rel=1e-6)
 
 
+def reference_pendulum(payload, mass_kg: float, accel_of_t, t_s: float, s: np.ndarray) -> np.ndarray:
+    """Eq. (24)'s payload pendulum, the point it hangs from accelerating as accel_of_t(t) (x, z in W): d/dt (q4, w4)."""
+    jp = payload.inertia_com_kgm2 + mass_kg * payload.com_distance_m**2
+    mlc = mass_kg * payload.com_distance_m
+    a = accel_of_t(t_s)
+    q4, w4 = s
+    return np.array([w4, -(payload.damping_Nms * w4 + mlc * ((dyn.GRAVITY_MPS2 + a[1]) * math.sin(q4)
+                                                               + a[0] * math.cos(q4))) / jp])
+
+
+def rk4_step(f, t_s: float, s: np.ndarray, dt_s: float) -> np.ndarray:
+    """One classical Runge-Kutta step of ds/dt = f(t, s): the reference the plant's own integration is held to."""
+    k1 = f(t_s, s)
+    k2 = f(t_s + dt_s / 2, s + dt_s / 2 * k1)
+    k3 = f(t_s + dt_s / 2, s + dt_s / 2 * k2)
+    k4 = f(t_s + dt_s, s + dt_s * k3)
+    return s + dt_s / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def test_locked_crane_on_a_rolling_deck_swings_the_payload_as_the_analytic_pendulum(params_at_joint1, rig):
     """Valves shut (the crane is rigid up to the oil), the deck pitches 2 deg at 0.5 Hz about joint 1:
     the plant's q4 follows eq. (24) driven by P turning rigidly with the deck."""
@@ -118,29 +137,20 @@ def test_locked_crane_on_a_rolling_deck_swings_the_payload_as_the_analytic_pendu
     tilt_at = lambda t: DeckMotion(amp * math.sin(w * t), amp * w * math.cos(w * t), -amp * w * w * math.sin(w * t))  # noqa: E731
     x = initial_state(p, Q0 + (0.0,)).x.copy()
     p_l = np.array(truth(p, initial_state(p, Q0 + (0.0,)), 0.0).tool_local)
-    pl = rig.payload
-    jp = pl.inertia_com_kgm2 + pl.mass_kg * pl.com_distance_m**2
-    mlc = pl.mass_kg * pl.com_distance_m
 
-    def pendulum(t, s):
+    def accel(t):  # P turning rigidly with the deck about joint 1
         tl = tilt_at(t)
         r = rotation(tl.angle_rad)
-        a = tl.accel_radps2 * J90 @ r @ p_l - tl.rate_radps**2 * r @ p_l
-        q4, w4 = s
-        return np.array([w4, -(pl.damping_Nms * w4 + mlc * ((dyn.GRAVITY_MPS2 + a[1]) * math.sin(q4)
-                                                           + a[0] * math.cos(q4))) / jp])
+        return tl.accel_radps2 * J90 @ r @ p_l - tl.rate_radps**2 * r @ p_l
 
+    pendulum = lambda t, s: reference_pendulum(rig.payload, rig.payload.mass_kg, accel, t, s)  # noqa: E731
     ref = np.zeros(2)
     q4_plant, q4_ref = [], []
     for n in range(int(6.0 / DT)):
         t = n * DT
         dyn.advance_moving(x, np.zeros(3), False, base_vector(0.0, tilt_at(t)), base_vector(0.0, tilt_at(t + DT)),
                            p, DT, 1)
-        k1 = pendulum(t, ref)
-        k2 = pendulum(t + DT / 2, ref + DT / 2 * k1)
-        k3 = pendulum(t + DT / 2, ref + DT / 2 * k2)
-        k4 = pendulum(t + DT, ref + DT * k3)
-        ref = ref + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ref = rk4_step(pendulum, t, ref, DT)
         q4_plant.append(x[dyn.Q + 3])
         q4_ref.append(ref[0])
     q4_plant, q4_ref = np.array(q4_plant), np.array(q4_ref)
@@ -227,17 +237,9 @@ def test_locked_crane_on_a_pitching_surging_heaving_deck_swings_the_payload_as_a
     sea = SeaMotion()
     x = initial_state(params, Q0 + (0.0,)).x.copy()
     p_l = np.array(truth(params, initial_state(params, Q0 + (0.0,)), 0.0).tool_local)
-    pl = rig.payload
-    mass = pl.mass_kg * 1.0  # PlantParams(rig): no perturbation
-    jp = pl.inertia_com_kgm2 + mass * pl.com_distance_m**2
-    mlc = mass * pl.com_distance_m
     tool = lambda t: rigid_w(p_l, *sea.pose(t), r0)  # noqa: E731
-
-    def pendulum(t, s):
-        a = second_difference(tool, t)
-        q4, w4 = s
-        return np.array([w4, -(pl.damping_Nms * w4 + mlc * ((dyn.GRAVITY_MPS2 + a[1]) * math.sin(q4)
-                                                           + a[0] * math.cos(q4))) / jp])
+    # PlantParams(rig): the payload's mass unperturbed
+    pendulum = lambda t, s: reference_pendulum(rig.payload, rig.payload.mass_kg, lambda u: second_difference(tool, u), t, s)  # noqa: E731
 
     ref = np.zeros(2)
     q4_plant, q4_ref = [], []
@@ -246,11 +248,7 @@ def test_locked_crane_on_a_pitching_surging_heaving_deck_swings_the_payload_as_a
         d0, z0 = sea.deck(t)
         d1, z1 = sea.deck(t + DT)
         dyn.advance_moving(x, np.zeros(3), False, base_vector(z0, d0), base_vector(z1, d1), params, DT, 1)
-        k1 = pendulum(t, ref)
-        k2 = pendulum(t + DT / 2, ref + DT / 2 * k1)
-        k3 = pendulum(t + DT / 2, ref + DT / 2 * k2)
-        k4 = pendulum(t + DT, ref + DT * k3)
-        ref = ref + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ref = rk4_step(pendulum, t, ref, DT)
         q4_plant.append(x[dyn.Q + 3])
         q4_ref.append(ref[0])
     q4_plant, q4_ref = np.array(q4_plant), np.array(q4_ref)
