@@ -292,16 +292,20 @@ def _events(rec) -> list[tuple[float, str, str]]:
 
 
 def _reference_in_w(rec) -> tuple[np.ndarray, np.ndarray]:
-    """t and the controller's reference put back into W through the platform's pose (docs/conventions.md)."""
-    status, plat = rec.stream("hil/local/controller/status"), rec.stream("hil/local/platform/state")
-    n = len(status)
+    """t and the controller's reference put back into W through the platform's pose (docs/conventions.md): each
+    status with the platform state of its instant (the controller's in lockstep), else the newest before it (real
+    time's rule)."""
+    status = rec.stream("hil/local/controller/status").by_header_time()
+    plat = rec.stream("hil/local/platform/state").by_header_time()
+    t_s, t_plat = np.asarray(status["header.t"]), np.asarray(plat["header.t"])
+    at = np.clip(np.searchsorted(t_plat, t_s + 1e-9, side="right") - 1, 0, len(t_plat) - 1)
     x_l = np.asarray(status["x_ref"])
-    pos, rpy = np.asarray(plat["position"])[:n], np.asarray(plat["orientation_rpy"])[:n]
+    pos, rpy = np.asarray(plat["position"])[at], np.asarray(plat["orientation_rpy"])[at]
     r0 = np.array([0.0, 0.25])  # the reference rig's base offset
     phi = -rpy[:, 1]
     a = x_l + r0
     w = np.column_stack([np.cos(phi) * a[:, 0] - np.sin(phi) * a[:, 1], np.sin(phi) * a[:, 0] + np.cos(phi) * a[:, 1]])
-    return np.asarray(status["header.t"]), w - r0 + pos[:, [0, 2]]
+    return t_s, w - r0 + pos[:, [0, 2]]
 
 
 @pytest.mark.slow
@@ -347,6 +351,41 @@ def test_a_killed_target_generator_is_held_then_the_move_ends(tmp_path):
     after = ref_w[t >= kinds[0][0] - 1e-9]
     assert np.max(np.abs(after - after[0])) < 1e-6
     assert len(rec.stream("hil/local/target/state")) < 220  # it died at its state of t = 1 s (states ~0..201)
+
+
+@pytest.mark.slow
+def test_a_target_killed_in_real_time_is_held_then_the_move_ends_and_the_adapter_stays_armed(tmp_path, free_port):
+    """The same kill on the wall clock: the controller's newest target state ages (its generator's liveliness
+    gone), so the reference holds, then the move ends half a second later; nothing of the loop faults."""
+    from test_realtime_support import Session, unexplained_safe
+
+    out = tmp_path / "rt-kill.mcap"
+    s = Session(free_port(), out, *NOISELESS, "--set", 'events=[{at_s=1.0, kind="kill", service="target"}]',
+                scenario="ship-to-ship", duration_s=3.0)
+    try:
+        code = s.finish(120)
+    finally:
+        s.release()
+    said = "".join(s.stdout) + s.stderr
+    assert code == 0 and "target exited with -9" in said, said  # as planned: said, not a failure
+    rec = open_recording(out)
+    assert not unexplained_safe(rec), unexplained_safe(rec)
+    events = _events(rec)
+    kinds = [(t, k) for t, k, _ in events if k.startswith("target_")]
+    assert [k for _, k in kinds][-2:] == ["target_stale", "target_lost"], kinds
+    stale_t, lost_t = kinds[-2][0], kinds[-1][0]
+    # judged at the controller's ticks: a loaded host may skip some (5 periods of room)
+    assert 1.0 <= stale_t < 1.2 and lost_t - stale_t == pytest.approx(0.5, abs=0.026), kinds
+    t, ref_w = _reference_in_w(rec)
+    after = ref_w[t >= lost_t]
+    drift_m = np.max(np.abs(after - after[0]), axis=1)
+    # Held in W after the end. The pose each status is put back into W with is the newest platform state at its
+    # instant; on a loaded host the controller may have taken an older one (a period of deck motion, mm): so most,
+    # not all, match to 1e-6 m.
+    assert len(after) > 100 and np.mean(drift_m < 1e-6) > 0.9 and np.max(drift_m) < 0.01, drift_m.max()
+    states = rec.stream("hil/local/plant/state")
+    armed = [a for tt, a in zip(states["header.t"], states["arm_state"]) if tt >= stale_t]
+    assert armed and set(armed) == {"ARMED"}, set(armed)
 
 
 def test_the_shipped_scenario_is_ship_to_ship():
