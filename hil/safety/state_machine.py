@@ -232,8 +232,8 @@ def step(config: SafetyConfig, state: SafetyState, inp: SafetyInputs) -> tuple[S
     latch = latch_after_request(state, op, inp.controller_alive)  # an arm or a disarm forgets the controller
 
     if inp.command is not None:
-        why = (check_command(config, inp.command) or check_not_ahead(config, inp.command, inp.now_s) or inp.refusal
-               or check_sender(latch, inp.command))
+        why = (check_command(config, inp.command) or inp.refusal or check_sender(latch, inp.command)
+               or check_not_ahead(config, inp.command, inp.now_s))  # who sent it is said before when
         if why:
             rejected += 1
             detail = f"command seq {inp.command.seq} refused ({rejected} so far): {why}"
