@@ -93,31 +93,28 @@ def loop_response(loop: TrackingLoop, t: np.ndarray, position: np.ndarray, veloc
     Per axis, as controller.step_on runs it: the command xd_c = v_r + lead a_r + kp (x_r - x) (kp = 8,
     the tool-point gain), its integral the joint reference q_r, the valve command
     v_cmd = xd_c + Kp (q_r - x) + Ki int(q_r - x), and the tool's velocity the command through the
-    spools' 2nd-order lag and the half-period hold (a 1st-order lag of that delay here). Integrated
-    with scipy's LSODA, independently of the planner's polynomial algebra.
+    spools' 2nd-order lag and the half-period hold (a 1st-order lag of that delay here). The loop is linear
+    and the sampled reference linear between samples, so it is solved exactly (scipy.signal.lsim, first-order
+    hold), independently of the planner's polynomial algebra (LSODA at rtol 1e-9 gave the same to 5e-10 m, at
+    40x the cost). State s = (x, q_r, int(q_r - x), spool, spool rate, hold), input (x_r, v_r, a_r), as
+    deviations from rest at the first position (an equilibrium of the loop).
     """
-    from scipy.integrate import solve_ivp
+    from scipy import signal
 
     w = 2.0 * np.pi * loop.spool_natural_freq_hz
     z, d, kp = loop.spool_damping, loop.hold_delay_s, 8.0
-    # Linear interpolation on the uniform grid by hand: np.interp's per-call cost made the solves most of
-    # the suite's CPU (the same values: both interpolate linearly between neighbouring samples).
-    t0, dt, last = float(t[0]), float(t[1] - t[0]), len(t) - 2
-    columns = [c.tolist() for c in (position, velocity, accel)]
-
-    def rhs(ti, s):
-        x, qr, ie, sp, spd, h = s
-        k = min(max(int((ti - t0) / dt), 0), last)
-        f = min(max((ti - t0) / dt - k, 0.0), 1.0)
-        xr, vr, ar = (c[k] + f * (c[k + 1] - c[k]) for c in columns)
-        xd_c = vr + loop.path_lead_s * ar + kp * (xr - x)
-        cmd = xd_c + loop.pid_kp_per_s * (qr - x) + loop.pid_ki_per_s2 * ie
-        return [sp, xd_c, qr - x, spd, w * w * (h - sp) - 2.0 * z * w * spd, (cmd - h) / d]
-
-    x0 = position[0]
-    sol = solve_ivp(rhs, (t[0], t[-1]), [x0, x0, 0.0, 0.0, 0.0, 0.0], t_eval=t, method="LSODA", rtol=1e-9,
-                    atol=1e-12, max_step=5e-4)
-    return sol.y[0]
+    lead, gp, gi = loop.path_lead_s, loop.pid_kp_per_s, loop.pid_ki_per_s2
+    a, b = np.zeros((6, 6)), np.zeros((6, 3))
+    a[0, 3] = 1.0  # x' = spool
+    a[1, 0], b[1] = -kp, (kp, 1.0, lead)  # q_r' = xd_c
+    a[2, 0], a[2, 1] = -1.0, 1.0  # the PID's integral
+    a[3, 4] = 1.0
+    a[4, 3], a[4, 4], a[4, 5] = -w * w, -2.0 * z * w, w * w  # the spools' 2nd-order lag of the held command
+    a[5, 0], a[5, 1], a[5, 2], a[5, 5] = (-kp - gp) / d, gp / d, gi / d, -1.0 / d  # hold' = (v_cmd - hold) / d
+    b[5] = np.array([kp, 1.0, lead]) / d
+    u = np.column_stack([position - position[0], velocity, accel])
+    _, x, _ = signal.lsim((a, b, np.eye(6)[:1], np.zeros((1, 3))), u, t, interp=True)
+    return position[0] + x
 
 
 @pytest.mark.parametrize("ramp", [0.03, 0.06])
