@@ -7,7 +7,9 @@ wait is on a line the runner prints or on a process exit.
 """
 from __future__ import annotations
 
+import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -228,31 +230,41 @@ def events_of(path: Path) -> list[tuple[str, str, str]]:
 
 
 BIG = 'kind = "sine"\namplitude_m = 0.4\nfrequency_hz = 0.2\nramp_s = 3.0\n'
-INJECT_AT_S = 20.0
-SESSION_S = 30.0  # long enough that the requests below reach the generator before t = 20 s even on a busy host
+INJECT_AT_S = 1.5
+SESSION_S = 7.5  # the sea 5 s past the switch (its fade done by then)
 TICKS = int(round(SESSION_S / DT))
+PAUSE_TICK_TIMEOUT_S = 60.0  # the requests are made while the plant (which drives the ticks) is stopped
 
 
 def _session_with_injections(tmp_path: Path, free_port, name: str, refusals: bool) -> tuple[Path, list[str]]:
+    """A lockstep run whose plant is SIGSTOPped from t >= 0.5 s while the requests are made: the ticks wait, so an
+    injection at 1.5 s always reaches the generator in time, however slow the host (a paused lockstep run plays
+    bit for bit as an undisturbed one: the fault matrix's lockstep rows)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     out = tmp_path / f"{name}.mcap"
-    runner = HilProcess("run", "paper-c", "--mode", "lockstep", "--listen", endpoint, "--out", str(out), "--set", f"duration_s={SESSION_S:g}")
+    runner = HilProcess("run", "paper-c", "--mode", "lockstep", "--listen", endpoint, "--out", str(out), "--set",
+                        f"duration_s={SESSION_S:g}", "--tick-timeout-s", str(PAUSE_TICK_TIMEOUT_S))
+    plant = int(runner.wait_line(r"^started plant pid=(\d+)", 60).group(1))
     runner.wait_line(r"all services ready", 60)
+    while float(runner.wait_line(r"progress t=([0-9.]+)", 60).group(1)) < 0.5:
+        pass  # the platform has sent its motion past t = 0.2 s: a switch there is in the past
+    os.kill(plant, signal.SIGSTOP)
     replies = []
-    if refusals:
-        while float(runner.wait_line(r"progress t=([0-9.]+)", 60).group(1)) < 0.5:
-            pass  # the platform has sent its motion past t = 0.2 s: a switch there is in the past
-        done = hil_in_process("inject", "--stop", "--at", "0.2", "--connect", endpoint)
-        assert done.returncode == 1, done.stdout + done.stderr
-        replies.append(done.stderr)
-    done = hil_in_process("inject", "sea-1to10-hs2.5-tp8", "--at", str(INJECT_AT_S), "--connect", endpoint)
-    assert done.returncode == 0, f"the injection was not accepted (the run too far along?): {done.stderr}"
-    replies.append(done.stdout)
-    if refusals:
-        (tmp_path / "big.toml").write_text(BIG)
-        done = hil_in_process("inject", str(tmp_path / "big.toml"), "--at", "24", "--connect", endpoint)
-        assert done.returncode == 1, done.stdout + done.stderr
-        replies.append(done.stderr)
+    try:
+        if refusals:
+            done = hil_in_process("inject", "--stop", "--at", "0.2", "--connect", endpoint)
+            assert done.returncode == 1, done.stdout + done.stderr
+            replies.append(done.stderr)
+        done = hil_in_process("inject", "sea-1to10-hs2.5-tp8", "--at", str(INJECT_AT_S), "--connect", endpoint)
+        assert done.returncode == 0, f"the injection was not accepted: {done.stderr}"
+        replies.append(done.stdout)
+        if refusals:
+            (tmp_path / "big.toml").write_text(BIG)
+            done = hil_in_process("inject", str(tmp_path / "big.toml"), "--at", "4", "--connect", endpoint)
+            assert done.returncode == 1, done.stdout + done.stderr
+            replies.append(done.stderr)
+    finally:
+        os.kill(plant, signal.SIGCONT)
     code = runner.finish(60)
     stdout, stderr = "".join(runner.stdout), runner.stderr
     assert code == 0, stdout + stderr
@@ -263,19 +275,24 @@ def _session_with_injections(tmp_path: Path, free_port, name: str, refusals: boo
 @pytest.mark.slow
 def test_inject_at_T_in_lockstep_records_the_same_motion_every_time_and_refusals_move_nothing(tmp_path, free_port):
     a, replies = _session_with_injections(tmp_path, free_port, "a", refusals=True)
-    b, _ = _session_with_injections(tmp_path, free_port, "b", refusals=False)
     past, accepted, big = replies
     assert "stop refused: t = 0.2000 s is already past" in past
     assert f"accepted: jonswap:sea-1to10-hs2.5-tp8 from t = {INJECT_AT_S:.4f} s" in accepted
     assert re.search(r"inject refused: At t = [0-9.]+ s \(sample \d+\) the heave (position|velocity|acceleration) "
                      r"[-0-9.e]+ m.* exceeds its limit of ±[0-9.]+ m.* by [0-9.e-]+", big), big
-    fa, fb = platform_fields(a), platform_fields(b)
+    fa = platform_fields(a)
     assert list(fa["header.seq"]) == list(range(TICKS + 1))
-    for name in PLATFORM_FIELDS:  # the refusals changed nothing, and the switch is at the same tick both times
-        assert np.array_equal(fa[name], fb[name]), f"platform/state.{name} differs between two runs"
+    # The same switch as a scenario event, in hil sim: bit for bit, so the refusals changed nothing and the
+    # switch is at the tick it was asked for (however the requests were timed against the run).
+    injected = f'events=[{{at_s={INJECT_AT_S}, kind="inject", profile="sea-1to10-hs2.5-tp8"}}]'
+    planned = simulate(load_scenario("paper-c", [f"duration_s={SESSION_S:g}", injected]), tmp_path / "planned.mcap").path
+    fp = platform_fields(planned)
+    assert len(fp["heave"]) == TICKS  # hil sim has no state after its last tick
+    for name in PLATFORM_FIELDS:
+        if name not in ("profile", "ramping", "header.seq"):  # hil sim names no profile phase (the run's are below)
+            assert np.array_equal(fa[name][:TICKS], fp[name]), f"platform/state.{name} differs from hil sim's planned switch"
     # Against hil sim of the same scenario without the injection: equal up to T, the sea after it.
-    sim = simulate(load_scenario("paper-c", [f"duration_s={SESSION_S:g}"]), tmp_path / "sim.mcap").path
-    fs = platform_fields(sim)
+    fs = platform_fields(simulate(load_scenario("paper-c", [f"duration_s={SESSION_S:g}"]), tmp_path / "sim.mcap").path)
     k = int(round(INJECT_AT_S / DT))
     np.testing.assert_array_equal(fa["heave"][: k + 1], fs["heave"][: k + 1])
     assert np.max(np.abs(fa["heave"][k + 400:TICKS] - fs["heave"][k + 400:TICKS])) > 0.05
