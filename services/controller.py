@@ -48,7 +48,7 @@ from hil.session.lockstep import (
     wait_for_start,
 )
 from hil.sim.loop import controller_inputs, deck_feed_of_message
-from hil.sim.target import target_sample_of_message
+from hil.sim.target import target_sample_of_message, target_sensing
 from hil.transport import keys
 from services._shell import SeqTracker, Service, main_of
 
@@ -77,6 +77,7 @@ class Controller:
         self.last_receive_ns: int | None = None  # real-time: monotonic ns of the last measurement answered
         self.last_inputs: tuple | None = None  # (measurement, platform, payload) of that answer, for rehearse()
         self.target = s.target  # ship to ship: the followed point and the stale rules, or None
+        self.target_sensing = target_sensing(s)  # ... and its relative-position sensor (None: the stated motion)
         self.track = TRACK_START
         self.last_target: PlatformState | None = None  # the newest target/state answered with
         self.target_alive = s.target is not None  # lockstep: wait for target/state k only while its generator lives
@@ -188,6 +189,8 @@ class Controller:
         if self.target is not None:  # follow the second vessel's point (as hil.sim.loop.run does)
             target = self.last_target = target if target is not None else self.last_target  # none: the last, aging
             sample = target_sample_of_message(self.target.point_m, target) if target is not None else None
+            if self.target_sensing is not None:
+                sample = self.target_sensing.measure(sample)
             self.track, ref, event = follow(self.target.follow, self.track, t, sample, ref)
             if event is not None:
                 self.svc.event(*event)

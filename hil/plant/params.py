@@ -123,6 +123,27 @@ class Mru:
 
 
 @dataclass(frozen=True)
+class TargetSensorPreset:
+    """One relative-position sensor of ship to ship, at full (ship) scale except its timing ([target_sensor])."""
+
+    position_noise_horizontal_m: float = field(metadata=POSITIVE)  # white per output, 1 sigma
+    position_noise_vertical_m: float = field(metadata=POSITIVE)
+    position_bias_sigma_m: float = field(metadata=POSITIVE)  # constant per axis, drawn once per run
+    velocity_noise_mps: float = field(metadata=POSITIVE)  # white per output, 1 sigma, each axis
+    output_period_s: float = field(metadata={"min": 1e-6})  # at the rig: a whole number of control periods
+    latency_s: float = field(metadata={"min": 0.0})  # at the rig: a whole number of control periods
+
+
+@dataclass(frozen=True)
+class TargetSensor:
+    """The sensor that measures ship to ship's followed point (hil.plant.relative_sensor): scale, presets."""
+
+    froude_scale: float = field(metadata={"min": 1.0})  # full scale / rig: lengths / s, times / sqrt(s)
+    laser_tracker: TargetSensorPreset
+    rel_dgps: TargetSensorPreset
+
+
+@dataclass(frozen=True)
 class Timing:
     plant_rate_hz: float = field(metadata={"min": 1.0})
     control_rate_hz: float = field(metadata={"min": 1.0})
@@ -150,6 +171,7 @@ class Rig:
     sensors: Sensors
     timing: Timing
     mru: Mru | None = None  # [mru]: needed by platform.motion_source = "mru"
+    target_sensor: TargetSensor | None = None  # [target_sensor]: needed by a [target] sensor other than "truth"
 
 
 REFERENCE_RIG_FILE = Path(__file__).resolve().parent.parent / "params" / "reference_rig.toml"

@@ -229,7 +229,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
     from crane_controller.controller import step_on
     from crane_controller.target_follow import TRACK_START, follow
     from hil.sim.loop import controller_inputs, deck_feed_of_message
-    from hil.sim.target import target_sample_of_message
+    from hil.sim.target import target_sample_of_message, target_sensing
 
     path = Path(path)
     rec = _open(path)
@@ -259,6 +259,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
                     for m in rec.stream(target_topic).messages}
                    if setup.target is not None and target_topic in rec.topics else {})
     track, last_target = TRACK_START, None
+    sensing = target_sensing(setup)  # the relative-position sensor the controller read the target through, if any
     scenario_setpoints = setpoint_ticks(setup.loaded, dt)  # tick -> a scenario's timed setpoint event
 
     design = cc.design(setup.controller)
@@ -297,6 +298,8 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
         if setup.target is not None:  # as services/controller.py: the period's target, else the last one
             last_target = target_by_k.get(k, last_target)
             sample = target_sample_of_message(setup.target.point_m, last_target) if last_target is not None else None
+            if sensing is not None:
+                sample = sensing.measure(sample)
             track, ref, _event = follow(setup.target.follow, track, t, sample, ref)
         state, out = step_on(design, state, inputs, ref, move.lean(t))
         u_rec = recorded_u.get(int(meas.header.seq))

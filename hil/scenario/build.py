@@ -27,10 +27,11 @@ from crane_controller.model import (
 )
 from crane_controller.trajectory import MinimumJerkMove, SwingFreeMove, hold
 from hil.config import ConfigError, merge
-from hil.plant import mru
+from hil.plant import mru, relative_sensor
 from hil.plant.model import PlantParams
 from hil.plant.mru import MruParams
 from hil.plant.params import REFERENCE_RIG_FILE, Rig, load_rig
+from hil.plant.relative_sensor import RelativeSensorParams
 from hil.scenario.events import compose_motion, spec_name
 from hil.scenario.profile_files import load_mcap_record
 from hil.scenario.schema import LoadedScenario, Scenario
@@ -51,6 +52,7 @@ class TargetSetup:
     point_m: tuple[float, float]  # on the second deck: x, z from its rotation centre
     follow: FollowParams
     name: str  # the profile's name, as platform/state's `profile` carries it
+    sensor: RelativeSensorParams | None = None  # target.sensor at the rig's scale (None: "truth")
 
 
 @dataclass(frozen=True)
@@ -248,7 +250,21 @@ def target_setup(loaded: LoadedScenario, rig: Rig) -> TargetSetup | None:
     if violation is not None:
         raise ConfigError(loaded.source, "target.spec", f"beyond the {t.geometry} envelope: {violation.describe()}")
     return TargetSetup(profile, geometry, PLATFORM_ENVELOPE[t.geometry], (float(t.point_m[0]), float(t.point_m[1])),
-                       FollowParams(t.stale_after_s, t.stale_hold_s, t.resume_s), spec_name(t.spec))
+                       FollowParams(t.stale_after_s, t.stale_hold_s, t.resume_s), spec_name(t.spec),
+                       target_sensor_params(loaded, rig))
+
+
+def target_sensor_params(loaded: LoadedScenario, rig: Rig) -> RelativeSensorParams | None:
+    """The [target] sensor's preset at the rig's scale (None: "truth", the target's stated motion)."""
+    preset = loaded.scenario.target.sensor
+    if preset == relative_sensor.TRUTH:
+        return None
+    if rig.target_sensor is None:
+        raise ConfigError(loaded.source, "target.sensor", f"is {preset!r} but the rig file has no [target_sensor] table")
+    try:
+        return relative_sensor.rig_params(rig.target_sensor, preset, 1.0 / rig.timing.control_rate_hz)
+    except relative_sensor.RelativeSensorTimingError as exc:
+        raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
 
 
 def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:

@@ -62,6 +62,9 @@ class TargetSpec:
     stale_after_s: float = field(default=0.015, metadata={"min": 0.0, "max": 1.0})  # a target sample older is stale
     stale_hold_s: float = field(default=0.5, metadata={"min": 0.0, "max": 10.0})  # then hold it this long, then end
     resume_s: float = field(default=1.0, metadata={"min": 0.0, "max": 10.0})  # fresh again within the hold: blend
+    # what the controller is given of the point: its stated motion ("truth"), or a relative-position sensor's
+    # measurement (a preset of the rig file's [target_sensor], hil.plant.relative_sensor)
+    sensor: Literal["truth", "laser-tracker", "rel-dgps"] = "truth"
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,7 @@ from hil.sim.loop import (
     measured_deck,
     transport_delay_steps,
 )
-from hil.sim.target import target_sample
+from hil.sim.target import target_sample, target_sensing
 
 CHUNK_PERIODS = 2000  # periods per compiled call: bounds the precomputed arrays, lets progress see the session
 
@@ -83,6 +83,7 @@ class OpenLoop:
         self.setpoints = setpoint_ticks(setup.loaded, setup.control_dt_s)
         self.ctrl = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)  # carries the move only
         self.track = TRACK_START  # ship to ship: the target's track carries over from chunk to chunk
+        self.sensing = target_sensing(setup)  # ... and its relative-position sensor (None: the stated motion)
         self.predicted = prediction.initial_state(setup.predictor) if setup.predictor is not None else None
 
     def chunk(self, k0: int, k1: int) -> None:
@@ -162,8 +163,9 @@ class OpenLoop:
             ref, lean = move.at(t), move.lean(t)
             if target is not None:  # the reference follows the target point, as hil.sim.loop.run does
                 sample = target_sample(target.point_m, t, self.target.state(k - k0))
-                self.track, ref, _event = follow(target.follow, self.track, t, sample, ref)
-                target_rows.append(sample.position_m)
+                measured = self.sensing.measure(sample) if self.sensing is not None else sample
+                self.track, ref, _event = follow(target.follow, self.track, t, measured, ref)
+                target_rows.append(sample.position_m)  # the truth (the metrics')
             rows.append((*ref.position_m, *ref.velocity_mps, *ref.accel_mps2, *lean))
         self.reference = np.array(rows).reshape(n, 8)  # position 2 | velocity 2 | accel 2 | lean angle, rate
         self.target_m = np.array(target_rows).reshape(n, 2) if target is not None else None

@@ -29,7 +29,7 @@ from hil.plant.sensors import Measurement, SensorNoise, sense
 from hil.scenario.build import SessionSetup
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
 from hil.sim.leg_feedback import pose_from_leg_lengths
-from hil.sim.target import target_sample
+from hil.sim.target import target_sample, target_sensing
 
 
 class Period(NamedTuple):
@@ -260,6 +260,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
     tilt = platform_deck(plat)
     target = setup.target  # ship to ship: the second platform, at the platform's instants
     track = TRACK_START
+    sensing = target_sensing(setup)  # the relative-position sensor (None: the target's stated motion)
     tgt = pm.platform_state_at(target.profile, target.geometry, 0.0) if target is not None else None
     predictor = setup.predictor
     predicted = prediction.initial_state(predictor) if predictor is not None else None
@@ -280,8 +281,9 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
         ref, lean, target_m = move.at(t), move.lean(t), None
         if target is not None:  # the reference follows the target point (crane_controller.target_follow)
             sample = target_sample(target.point_m, t, tgt)
-            track, ref, _event = follow(target.follow, track, t, sample, ref)
-            target_m = sample.position_m
+            target_m = sample.position_m  # the truth (the metrics'); the controller follows what is measured
+            measured = sensing.measure(sample) if sensing is not None else sample
+            track, ref, _event = follow(target.follow, track, t, measured, ref)
         ctrl, out = step_on(design, ctrl, inputs, ref, lean)
         t2 = perf()
         truth = plant_model.truth(params, state, plat.heave_m, tilt.angle_rad, tilt.surge_m)

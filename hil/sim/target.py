@@ -1,9 +1,14 @@
 """Ship to ship in a session: the target point's sample from the second platform's state (in `hil sim` and in
-the controller service alike, so both follow the same numbers), and the reference it makes."""
+the controller service alike, so both follow the same numbers), what the relative-position sensor makes of it,
+and the reference it makes."""
 from __future__ import annotations
 
 import platform_motion as pm
 from crane_controller.target_follow import TargetSample, point_motion
+from hil.plant.relative_sensor import RelativeSensorModel, RelativeSensorParams
+from hil.plant.sensors import NoiseStream
+
+TARGET_SENSOR_STREAM = "target_sensor"  # its noise stream's name (hil.plant.sensors.NoiseStream), seeded by `seed`
 
 
 def target_sample(point_m: tuple[float, float], t_s: float, st: pm.PlatformState) -> TargetSample:
@@ -20,3 +25,29 @@ def target_sample_of_message(point_m: tuple[float, float], msg) -> TargetSample:
     v, a = msg.velocity, msg.acceleration
     pos, vel, acc = point_motion(point_m, x, z, pitch, v[0], v[2], v[4], a[0], a[2], a[4])
     return TargetSample(msg.header.t, pos, vel, acc)
+
+
+class TargetSensing:
+    """The relative-position sensor between the target's stated motion and the controller: `measure` once per
+    control period, in order, in every layout (hil sim's two loops, the controller service, replay)."""
+
+    def __init__(self, params: RelativeSensorParams, seed: int, noise: bool):
+        self.model = RelativeSensorModel(params, NoiseStream(seed, TARGET_SENSOR_STREAM) if noise else None)
+
+    def measure(self, sample: TargetSample | None) -> TargetSample | None:
+        """The measured sample of this period (None: nothing received, or no output yet), stamped with the newest
+        received sample's t: staleness is the stream's (target.stale_after_s), the latency is the sensor's."""
+        truth = None if sample is None else (*sample.position_m, *sample.velocity_mps, *sample.accel_mps2)
+        out = self.model.sample(truth)
+        if out is None or sample is None:
+            return None
+        return TargetSample(sample.t_s, (out[0], out[1]), (out[2], out[3]), (out[4], out[5]))
+
+
+def target_sensing(setup) -> TargetSensing | None:
+    """The session's sensor of the followed point (None: no ship to ship, or target.sensor = "truth")."""
+    target = setup.target
+    if target is None or target.sensor is None:
+        return None
+    sc = setup.scenario
+    return TargetSensing(target.sensor, sc.seed, sc.plant.sensor_noise)
