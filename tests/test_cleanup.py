@@ -58,12 +58,14 @@ def gone(pid: int) -> bool:
 
 
 def run_until(tmp_path, free_port, trigger: str, act) -> tuple[int, str, dict[str, int], int]:
-    """A lockstep `hil run` whose stdout is read until a line starts with `trigger`, then act(runner, pids)."""
+    """A lockstep `hil run` whose stdout is read until a line starts with `trigger`, then act(runner, pids). 60 s of
+    session: far past the trigger (each service checks the whole duration against the envelope before it is
+    ready: 600 s cost ~6 s of start-up)."""
     port = free_port()
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = dict(os.environ, TMPDIR=str(tmp))  # every temporary file the run makes, in one place to check
-    runner = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "paper-c", "--set", "duration_s=600",
+    runner = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "paper-c", "--set", "duration_s=60",
                                "--listen", f"tcp/127.0.0.1:{port}", "--out", str(tmp_path / "run.mcap")],
                               cwd=ROOT, env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     pids: dict[str, int] = {}

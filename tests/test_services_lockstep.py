@@ -188,7 +188,7 @@ def test_stalled_controller_ends_the_run_with_a_timeout_alarm(tmp_path):
 
 
 def test_a_sigterm_to_hil_run_stops_every_service_it_started(tmp_path):
-    runner = Runner("paper-c", "--mode", "lockstep", "--out", str(tmp_path / "run.mcap"), "--set", "duration_s=600")
+    runner = Runner("paper-c", "--mode", "lockstep", "--out", str(tmp_path / "run.mcap"), "--set", "duration_s=60")
     pids = {}
     while len(pids) < 4:
         m = runner.wait_line(r"started (\w+) pid=(\d+)", 60)
