@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .params import Mru, MruPreset
+from .sensor_timing import SensorTimingError, output_every, preset_key, whole_periods  # noqa: F401  (re-exported)
 
 NAN_READING = (math.nan,) * 6
 PRESETS = ("high-grade", "mid-grade")
@@ -78,37 +79,21 @@ class MruParams:
         return (self.base_offset_m[0] + self.lever_arm_m[0], self.base_offset_m[1] + self.lever_arm_m[1])
 
 
-class MruTimingError(ValueError):
-    """A preset's timing the control grid cannot play; args = (key, detail)."""
-
-
-def preset_key(preset: str) -> str:
-    return preset.replace("-", "_")
-
-
 def rig_params(spec: Mru, preset: str, control_dt_s: float, base_offset_m: tuple[float, float]) -> MruParams:
-    """The preset Froude-scaled to the rig; MruTimingError(key, why) when its timing is off the control grid."""
+    """The preset Froude-scaled to the rig; SensorTimingError(key, why) when its timing is off the control grid."""
     p: MruPreset = getattr(spec, preset_key(preset))
     length, time = 1.0 / spec.froude_scale, 1.0 / math.sqrt(spec.froude_scale)
 
-    def periods(name: str) -> int:
-        value = getattr(p, name)
-        n = round(value / control_dt_s)
-        if abs(n * control_dt_s - value) > 1e-9:
-            raise MruTimingError(f"mru.{preset_key(preset)}.{name}", f"{value} s is not a whole number of control "
-                                 f"periods ({control_dt_s} s): the MRU is read once per control period")
-        return int(n)
-
-    every = periods("output_period_s")
-    if every < 1:
-        raise MruTimingError(f"mru.{preset_key(preset)}.output_period_s", "must be at least one control period")
+    table = f"mru.{preset_key(preset)}"
+    every = output_every(p.output_period_s, control_dt_s, f"{table}.output_period_s", "MRU")
+    latency_periods = whole_periods(p.latency_s, control_dt_s, f"{table}.latency_s", "MRU")
     return MruParams(
         angle_noise_rad=math.radians(p.angle_noise_deg), angle_bias_sigma_rad=math.radians(p.angle_bias_sigma_deg),
         rate_noise_radps=math.radians(p.rate_noise_degps) / time,  # an angle over a time
         heave_noise_m=p.heave_noise_m * length, heave_noise_fraction=p.heave_noise_fraction,
         heave_error_time_constant_s=p.heave_error_time_constant_s * time,
         heave_corner_period_s=p.heave_corner_period_s * time, heave_rms_window_s=spec.heave_rms_window_s * time,
-        output_every=every, latency_periods=periods("latency_s"),
+        output_every=every, latency_periods=latency_periods,
         lever_arm_m=(float(spec.lever_arm_m[0]), float(spec.lever_arm_m[1])),
         base_offset_m=(float(base_offset_m[0]), float(base_offset_m[1])),
     )

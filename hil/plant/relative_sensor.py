@@ -24,6 +24,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from .params import TargetSensor, TargetSensorPreset
+from .sensor_timing import SensorTimingError, output_every, preset_key, whole_periods  # noqa: F401  (re-exported)
 
 PRESETS = ("laser-tracker", "rel-dgps")
 TRUTH = "truth"  # no sensor: the controller takes the target's stated motion
@@ -43,36 +44,18 @@ class RelativeSensorParams:
     latency_periods: int
 
 
-class RelativeSensorTimingError(ValueError):
-    """A preset's timing the control grid cannot play; args = (key, detail)."""
-
-
-def preset_key(preset: str) -> str:
-    return preset.replace("-", "_")
-
-
 def rig_params(spec: TargetSensor, preset: str, control_dt_s: float) -> RelativeSensorParams:
-    """The preset Froude-scaled to the rig; RelativeSensorTimingError(key, why) when its timing is off the grid."""
+    """The preset Froude-scaled to the rig; SensorTimingError(key, why) when its timing is off the grid."""
     p: TargetSensorPreset = getattr(spec, preset_key(preset))
     length, velocity = 1.0 / spec.froude_scale, 1.0 / math.sqrt(spec.froude_scale)
 
-    def periods(name: str) -> int:
-        value = getattr(p, name)
-        n = round(value / control_dt_s)
-        if abs(n * control_dt_s - value) > 1e-9:
-            raise RelativeSensorTimingError(f"target_sensor.{preset_key(preset)}.{name}", f"{value} s is not a whole "
-                                            f"number of control periods ({control_dt_s} s): the sensor is read once "
-                                            "per control period")
-        return int(n)
-
-    every = periods("output_period_s")
-    if every < 1:
-        raise RelativeSensorTimingError(f"target_sensor.{preset_key(preset)}.output_period_s",
-                                        "must be at least one control period")
+    table = f"target_sensor.{preset_key(preset)}"
+    every = output_every(p.output_period_s, control_dt_s, f"{table}.output_period_s", "sensor")
+    latency_periods = whole_periods(p.latency_s, control_dt_s, f"{table}.latency_s", "sensor")
     return RelativeSensorParams(
         position_noise_m=(p.position_noise_horizontal_m * length, p.position_noise_vertical_m * length),
         position_bias_sigma_m=p.position_bias_sigma_m * length, velocity_noise_mps=p.velocity_noise_mps * velocity,
-        output_every=every, latency_periods=periods("latency_s"),
+        output_every=every, latency_periods=latency_periods,
     )
 
 

@@ -32,6 +32,7 @@ from hil.plant.model import PlantParams
 from hil.plant.mru import MruParams
 from hil.plant.params import REFERENCE_RIG_FILE, Rig, load_rig
 from hil.plant.relative_sensor import RelativeSensorParams
+from hil.plant.sensor_timing import SensorTimingError
 from hil.scenario.events import compose_motion, spec_name
 from hil.scenario.profile_files import load_mcap_record
 from hil.scenario.schema import LoadedScenario, Scenario
@@ -263,7 +264,7 @@ def target_sensor_params(loaded: LoadedScenario, rig: Rig) -> RelativeSensorPara
         raise ConfigError(loaded.source, "target.sensor", f"is {preset!r} but the rig file has no [target_sensor] table")
     try:
         return relative_sensor.rig_params(rig.target_sensor, preset, 1.0 / rig.timing.control_rate_hz)
-    except relative_sensor.RelativeSensorTimingError as exc:
+    except SensorTimingError as exc:
         raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
 
 
@@ -277,7 +278,7 @@ def mru_params(loaded: LoadedScenario, rig: Rig) -> MruParams | None:
     try:
         return mru.rig_params(rig.mru, sc.platform.mru_preset, 1.0 / rig.timing.control_rate_hz,
                               rig.geometry.base_offset_m)
-    except mru.MruTimingError as exc:
+    except SensorTimingError as exc:
         raise ConfigError(loaded.source, f"rig.{exc.args[0]}", exc.args[1]) from None
 
 
