@@ -11,6 +11,10 @@ sample within that time resumes following through a minimum-jerk blend over `res
 (no step). Past `hold_s` the ship-to-ship move ends for good: the tool holds the last target in W. Each
 change is an event (kind, detail) the caller logs.
 
+A measured sample (a relative-position sensor's, held between outputs and late) can be led over its age
+(`lead_sample`): extrapolated to the present by its velocity ("velocity"), or by its velocity and acceleration
+("acceleration"), before it is followed.
+
 Pure: no I/O, no clock; time comes with each call.
 """
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import NamedTuple
 from .trajectory import ToolReference
 
 FOLLOWING, HOLDING, ENDED = "following", "holding", "ended"
+LEADS = ("off", "velocity", "acceleration")  # target.lead: how a measured sample is brought up to the present
 STALE_SLACK_S = 1e-9  # session times are sums of periods: k dt - j dt may miss a multiple of dt by rounding
 
 
@@ -63,6 +68,22 @@ def point_motion(point_m: tuple[float, float], surge_m: float, heave_m: float, p
     return ((surge_m + rx - ax, heave_m + rz - az),
             (surge_rate_mps - phid * rz, heave_rate_mps + phid * rx),
             (surge_accel_mps2 - phidd * rz - phid * phid * rx, heave_accel_mps2 + phidd * rx - phid * phid * rz))
+
+
+def lead_sample(sample: TargetSample, age_s: float, lead: str) -> TargetSample:
+    """`sample`, measured `age_s` ago, extrapolated to now: "off" as it is; "velocity" at constant velocity (its
+    position moved by v age); "acceleration" at constant acceleration (position + v age + a age^2 / 2, velocity +
+    a age). The stamp t_s stays the sample's: staleness is the stream's, not the lead's."""
+    if lead == "off" or age_s == 0.0:
+        return sample
+    (x, z), (vx, vz), (ax, az) = sample.position_m, sample.velocity_mps, sample.accel_mps2
+    if lead == "velocity":
+        return sample._replace(position_m=(x + vx * age_s, z + vz * age_s))
+    if lead == "acceleration":
+        half = 0.5 * age_s * age_s
+        return sample._replace(position_m=(x + vx * age_s + ax * half, z + vz * age_s + az * half),
+                               velocity_mps=(vx + ax * age_s, vz + az * age_s))
+    raise ValueError(f"lead: expected one of {LEADS}, got {lead!r}")
 
 
 def _min_jerk(tau: float) -> tuple[float, float, float]:

@@ -164,3 +164,62 @@ def test_lockstep_with_a_sensor_preset_is_hil_sim_bit_for_bit_and_replays_exactl
     # the controller replayed on the recorded target/state, through the same seeded sensor: the commands exactly
     code, said, err = run_hil("replay", str(tmp_path / "ls.mcap"), "--controller", "--quiet")
     assert code == 0 and "max |du| = 0.000e+00" in said, said + err
+
+
+# The lead (target.lead, crane_controller.target_follow.lead_sample): the sensor's output brought over its age.
+
+def _moving(t_s: float, v=(0.03, -0.05), a=(0.0, 0.0)):
+    """A point at constant acceleration a from velocity v at t = 0 (a = 0: constant velocity), as a TargetSample."""
+    from crane_controller.target_follow import TargetSample
+
+    return TargetSample(t_s, (0.01 + v[0] * t_s + 0.5 * a[0] * t_s**2, -0.02 + v[1] * t_s + 0.5 * a[1] * t_s**2),
+                        (v[0] + a[0] * t_s, v[1] + a[1] * t_s), a)
+
+
+def _sensed(lead: str, every: int, latency: int, n: int = 120, **motion):
+    """What the controller follows at each period of a noiseless sensor of `_moving`, led with `lead`, and the truth."""
+    from hil.sim.target import TargetSensing
+
+    sensing = TargetSensing(_params(every=every, latency=latency), seed=0, noise=False, lead=lead, control_dt_s=DT)
+    return [(sensing.measure(_moving(k * DT, **motion)), _moving(k * DT, **motion), sensing.model.age_periods)
+            for k in range(n)]
+
+
+@pytest.mark.parametrize("every, latency", [(1, 0), (3, 2), (6, 3)])
+def test_led_at_constant_velocity_a_point_at_constant_velocity_is_the_true_one(every, latency):
+    """No noise: the led point is the true one now (to rounding) however old the output; unled it lags by v age."""
+    led_off = zip(_sensed("velocity", every, latency), _sensed("off", every, latency))
+    for k, ((led, true, age), (off, _, _)) in enumerate(led_off):
+        if led is None:
+            assert k < latency
+            continue
+        assert age == latency + (k - latency) % every  # the latency, and the periods the output has been held
+        assert led.position_m == pytest.approx(true.position_m, abs=1e-15)
+        assert led.velocity_mps == true.velocity_mps and led.accel_mps2 == true.accel_mps2
+        lag = (true.position_m[0] - off.position_m[0], true.position_m[1] - off.position_m[1])
+        assert lag == pytest.approx((0.03 * age * DT, -0.05 * age * DT), abs=1e-15)
+
+
+def test_at_constant_acceleration_the_velocity_lead_is_off_by_half_a_age_squared_and_the_acceleration_lead_not():
+    a = (0.4, -0.9)
+    for (vel, true, age), (acc, _, _) in zip(_sensed("velocity", 6, 3, a=a), _sensed("acceleration", 6, 3, a=a)):
+        if vel is None:
+            continue
+        age_s = age * DT
+        for axis in (0, 1):
+            error = true.position_m[axis] - vel.position_m[axis]
+            assert abs(error) <= 0.5 * abs(a[axis]) * age_s**2 + 1e-15
+            assert error == pytest.approx(0.5 * a[axis] * age_s**2, abs=1e-15)  # the bound is what it costs
+        assert acc.position_m == pytest.approx(true.position_m, abs=1e-15)
+        assert acc.velocity_mps == pytest.approx(true.velocity_mps, abs=1e-15)
+
+
+def test_the_lead_off_passes_the_sensors_output_through_unchanged():
+    from crane_controller.target_follow import lead_sample
+
+    out = [m for m, _, _ in _sensed("off", 6, 3)]
+    assert all(lead_sample(m, 0.03, "off") is m for m in out if m is not None)
+    raw = RelativeSensorModel(_params(every=6, latency=3))
+    for k, m in enumerate(out):
+        s = raw.sample(tuple(x for part in _moving(k * DT)[1:] for x in part))
+        assert (m is None and s is None) or (*m.position_m, *m.velocity_mps, *m.accel_mps2) == s

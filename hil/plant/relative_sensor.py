@@ -10,7 +10,9 @@ displacement in W and its rates:
   feed-forward's, as the MRU's path takes the deck's accelerations from platform/state);
 - zero-order hold between outputs (one every `output_every` control periods, the first at period 0);
 - latency: the controller sees at period k the output formed at period k - latency_periods exactly (nothing
-  before the first: None).
+  before the first: None);
+- each output's age (`age_periods`: latency + the periods since it was measured), as a time-stamped output
+  tells its reader: what the controller's lead (crane_controller.target_follow.lead_sample) extrapolates over.
 
 Every figure comes from a preset of the rig file's [target_sensor] table, Froude-scaled to the rig
 (`rig_params`). Noise comes from one seeded stream, the bias first (horizontal, vertical), then four draws per
@@ -89,12 +91,16 @@ class RelativeSensorModel:
         self.bias_m = (sigma * stream.normal(), sigma * stream.normal()) if stream is not None else (0.0, 0.0)
         self._k = 0
         self._held: PointMotion | None = None
-        self._outputs: deque = deque([None] * params.latency_periods, maxlen=params.latency_periods + 1)
+        self._held_k = 0  # the control period the held output measured
+        self._outputs: deque = deque([(0, None)] * params.latency_periods, maxlen=params.latency_periods + 1)
+        self.age_periods = 0  # of the output `sample` last delivered: periods since its measured instant
 
     def sample(self, truth: PointMotion | None) -> PointMotion | None:
-        """What the sensor delivers at this control period (None: no output yet)."""
+        """What the sensor delivers at this control period (None: no output yet); `age_periods` then says how old
+        it is (latency + the periods it has been held), what a time-stamped sensor output tells its reader."""
         p = self.params
         if self._k % p.output_every == 0:
+            self._held_k = self._k
             draws = self.stream.normals(self.DRAWS) if self.stream is not None else [0.0] * self.DRAWS
             if truth is None:
                 self._held = None
@@ -102,6 +108,8 @@ class RelativeSensorModel:
                 (nh, nv), nd, (bh, bv) = p.position_noise_m, p.velocity_noise_mps, self.bias_m
                 self._held = (truth[0] + bh + nh * draws[0], truth[1] + bv + nv * draws[1],
                               truth[2] + nd * draws[2], truth[3] + nd * draws[3], truth[4], truth[5])
+        self._outputs.append((self._held_k, self._held))
+        measured_k, out = self._outputs[0]
+        self.age_periods = self._k - measured_k
         self._k += 1
-        self._outputs.append(self._held)
-        return self._outputs[0]
+        return out

@@ -65,6 +65,9 @@ class TargetSpec:
     # what the controller is given of the point: its stated motion ("truth"), or a relative-position sensor's
     # measurement (a preset of the rig file's [target_sensor], hil.plant.relative_sensor)
     sensor: Literal["truth", "laser-tracker", "rel-dgps"] = "truth"
+    # the controller's lead of the sensor's output over its age (latency + hold; crane_controller.target_follow.
+    # lead_sample): "off", at constant velocity, or at constant acceleration; nothing to lead with "truth"
+    lead: Literal["off", "velocity", "acceleration"] = "off"
 
 
 @dataclass(frozen=True)

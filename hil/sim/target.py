@@ -4,7 +4,7 @@ and the reference it makes."""
 from __future__ import annotations
 
 import platform_motion as pm
-from crane_controller.target_follow import TargetSample, point_motion
+from crane_controller.target_follow import TargetSample, lead_sample, point_motion
 from hil.plant.relative_sensor import RelativeSensorModel, RelativeSensorParams
 from hil.plant.sensors import NoiseStream
 
@@ -29,19 +29,25 @@ def target_sample_of_message(point_m: tuple[float, float], msg) -> TargetSample:
 
 class TargetSensing:
     """The relative-position sensor between the target's stated motion and the controller: `measure` once per
-    control period, in order, in every layout (hil sim's two loops, the controller service, replay)."""
+    control period, in order, in every layout (hil sim's two loops, the controller service, replay), and the
+    controller's lead of its output over the output's age (target.lead)."""
 
-    def __init__(self, params: RelativeSensorParams, seed: int, noise: bool):
+    def __init__(self, params: RelativeSensorParams, seed: int, noise: bool, lead: str = "off",
+                 control_dt_s: float = 0.0):
         self.model = RelativeSensorModel(params, NoiseStream(seed, TARGET_SENSOR_STREAM) if noise else None)
+        self.lead = lead
+        self.control_dt_s = control_dt_s  # the age's unit: the model counts control periods
 
     def measure(self, sample: TargetSample | None) -> TargetSample | None:
-        """The measured sample of this period (None: nothing received, or no output yet), stamped with the newest
-        received sample's t: staleness is the stream's (target.stale_after_s), the latency is the sensor's."""
+        """The measured sample of this period (None: nothing received, or no output yet), led over its age, stamped
+        with the newest received sample's t: staleness is the stream's (target.stale_after_s), the latency is the
+        sensor's."""
         truth = None if sample is None else (*sample.position_m, *sample.velocity_mps, *sample.accel_mps2)
         out = self.model.sample(truth)
         if out is None or sample is None:
             return None
-        return TargetSample(sample.t_s, (out[0], out[1]), (out[2], out[3]), (out[4], out[5]))
+        measured = TargetSample(sample.t_s, (out[0], out[1]), (out[2], out[3]), (out[4], out[5]))
+        return lead_sample(measured, self.model.age_periods * self.control_dt_s, self.lead)
 
 
 def target_sensing(setup) -> TargetSensing | None:
@@ -50,4 +56,5 @@ def target_sensing(setup) -> TargetSensing | None:
     if target is None or target.sensor is None:
         return None
     sc = setup.scenario
-    return TargetSensing(target.sensor, sc.seed, sc.plant.sensor_noise)
+    return TargetSensing(target.sensor, sc.seed, sc.plant.sensor_noise, sc.target.lead,
+                         1.0 / setup.rig.timing.control_rate_hz)
