@@ -93,6 +93,7 @@ def test_the_presets_are_froude_scaled_from_the_rig_file():
      "rig.target_sensor.laser_tracker.output_period_s"),
     (['target.sensor="rel-dgps"', "rig.target_sensor.rel_dgps.velocity_noise_mps=-0.1"],
      "target_sensor.rel_dgps.velocity_noise_mps"),
+    (['target.sensor="rel-dgps"', 'target.lead="vel"'], "target.lead"),
 ])
 def test_bad_sensor_config_is_refused_naming_the_key(overrides, key):
     with pytest.raises(ConfigError) as caught:
@@ -126,7 +127,7 @@ def test_a_sensor_with_nothing_to_add_is_the_truth_bit_for_bit():
                                                           "position_noise_vertical_m=0.0", "position_bias_sigma_m=0.0",
                                                           "velocity_noise_mps=0.0", "output_period_s=0.005",
                                                           "latency_s=0.0")]
-    identity = _series(['target.sensor="rel-dgps"', *zero])
+    identity = _series(['target.sensor="rel-dgps"', 'target.lead="acceleration"', *zero])  # nothing to lead either
     for name in SERIES:
         assert np.array_equal(getattr(truth, name), getattr(identity, name)), name
     late = _series(['target.sensor="rel-dgps"', *zero[:4]])  # the preset's hold and latency, no noise
@@ -134,11 +135,12 @@ def test_a_sensor_with_nothing_to_add_is_the_truth_bit_for_bit():
     assert not np.array_equal(truth.x_ref_local_m, late.x_ref_local_m)  # ... what the controller follows is not
 
 
-def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit():
+@pytest.mark.parametrize("lead", ["off", "acceleration"])
+def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit(lead):
     from hil.review.series import SeriesCollector
     from hil.sim import compiled, loop
 
-    setup = build(load_scenario("ship-to-ship", ["duration_s=1.5", 'target.sensor="rel-dgps"']))
+    setup = build(load_scenario("ship-to-ship", ["duration_s=1.5", 'target.sensor="rel-dgps"', f'target.lead="{lead}"']))
     assert not compiled.unsupported(setup)
     collector = SeriesCollector(300, setup.plant.rig.geometry.base_offset_m)
     loop.run(setup, collector)
@@ -148,11 +150,14 @@ def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit(
     for name in SERIES:
         assert np.array_equal(getattr(python, name), getattr(fast, name)), name
     assert not np.array_equal(truth.x_ref_local_m, fast.x_ref_local_m)  # the noise reached the reference
+    if lead != "off":  # and the lead changed what is followed
+        assert not np.array_equal(_series(['target.sensor="rel-dgps"']).x_ref_local_m, fast.x_ref_local_m)
 
 
 @pytest.mark.slow
 def test_lockstep_with_a_sensor_preset_is_hil_sim_bit_for_bit_and_replays_exactly(tmp_path):
-    preset = ["--set", "duration_s=1.0", "--set", 'target.sensor="rel-dgps"']
+    """With the lead on too: the controller service leads the same outputs by the same ages as hil sim."""
+    preset = ["--set", "duration_s=1.0", "--set", 'target.sensor="rel-dgps"', "--set", 'target.lead="acceleration"']
     code, said, err = run_hil("sim", "ship-to-ship", "--out", str(tmp_path / "sim.mcap"), "--quiet", *preset)
     assert code == 0, said + err
     code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--out", str(tmp_path / "ls.mcap"), *preset)
