@@ -1,7 +1,9 @@
 """Ship to ship's relative-position sensor (hil.plant.relative_sensor, [target] sensor): its noise statistics with a
 fixed seed, the latency a shift of exactly N periods, the hold between outputs, the rig file's presets Froude-scaled,
 bad config refused in one line naming the key, the sensor's path with nothing to add equal to "truth" bit for bit,
-and one preset played alike by `hil sim`'s two loops, a lockstep `hil run` and `hil replay --controller`."""
+and one preset played alike by `hil sim`'s two loops, a lockstep `hil run` and `hil replay --controller`; the
+controller's lead of the sensor (target.lead) exact on a point at constant velocity, within a age^2 / 2 at constant
+acceleration, and "off" the sensor's output unchanged."""
 from __future__ import annotations
 
 import math
@@ -135,7 +137,7 @@ def test_a_sensor_with_nothing_to_add_is_the_truth_bit_for_bit():
     assert not np.array_equal(truth.x_ref_local_m, late.x_ref_local_m)  # ... what the controller follows is not
 
 
-@pytest.mark.parametrize("lead", ["off", "acceleration"])
+@pytest.mark.parametrize("lead", ["off", "velocity", "acceleration"])
 def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit(lead):
     from hil.review.series import SeriesCollector
     from hil.sim import compiled, loop
@@ -151,13 +153,14 @@ def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit(
         assert np.array_equal(getattr(python, name), getattr(fast, name)), name
     assert not np.array_equal(truth.x_ref_local_m, fast.x_ref_local_m)  # the noise reached the reference
     if lead != "off":  # and the lead changed what is followed
-        assert not np.array_equal(_series(['target.sensor="rel-dgps"']).x_ref_local_m, fast.x_ref_local_m)
+        assert not np.array_equal(_series(['target.sensor="rel-dgps"', 'target.lead="off"']).x_ref_local_m,
+                                  fast.x_ref_local_m)
 
 
 @pytest.mark.slow
 def test_lockstep_with_a_sensor_preset_is_hil_sim_bit_for_bit_and_replays_exactly(tmp_path):
-    """With the lead on too: the controller service leads the same outputs by the same ages as hil sim."""
-    preset = ["--set", "duration_s=1.0", "--set", 'target.sensor="rel-dgps"', "--set", 'target.lead="acceleration"']
+    """With the default lead ("velocity"): the controller service leads the same outputs by the same ages."""
+    preset = ["--set", "duration_s=1.0", "--set", 'target.sensor="rel-dgps"']
     code, said, err = run_hil("sim", "ship-to-ship", "--out", str(tmp_path / "sim.mcap"), "--quiet", *preset)
     assert code == 0, said + err
     code, said, err = run_hil("run", "ship-to-ship", "--mode", "lockstep", "--out", str(tmp_path / "ls.mcap"), *preset)

@@ -66,8 +66,9 @@ class TargetSpec:
     # measurement (a preset of the rig file's [target_sensor], hil.plant.relative_sensor)
     sensor: Literal["truth", "laser-tracker", "rel-dgps"] = "truth"
     # the controller's lead of the sensor's output over its age (latency + hold; crane_controller.target_follow.
-    # lead_sample): "off", at constant velocity, or at constant acceleration; nothing to lead with "truth"
-    lead: Literal["off", "velocity", "acceleration"] = "off"
+    # lead_sample): "off", at constant velocity (the default: it measured best), or at constant acceleration;
+    # nothing to lead with "truth" (docs/ship-to-ship.md, "Leading the sensor")
+    lead: Literal["off", "velocity", "acceleration"] = "velocity"
 
 
 @dataclass(frozen=True)
