@@ -32,8 +32,7 @@ class TargetSensing:
     control period, in order, in every layout (hil sim's two loops, the controller service, replay), and the
     controller's lead of its output over the output's age (target.lead)."""
 
-    def __init__(self, params: RelativeSensorParams, seed: int, noise: bool, lead: str = "off",
-                 control_dt_s: float = 0.0):
+    def __init__(self, params: RelativeSensorParams, seed: int, noise: bool, lead: str, control_dt_s: float):
         self.model = RelativeSensorModel(params, NoiseStream(seed, TARGET_SENSOR_STREAM) if noise else None)
         self.lead = lead
         self.control_dt_s = control_dt_s  # the age's unit: the model counts control periods
