@@ -1,7 +1,9 @@
 """Ship to ship's relative-position sensor (hil.plant.relative_sensor, [target] sensor): its noise statistics with a
 fixed seed, the latency a shift of exactly N periods, the hold between outputs, the rig file's presets Froude-scaled,
 bad config refused in one line naming the key, the sensor's path with nothing to add equal to "truth" bit for bit,
-and one preset played alike by `hil sim`'s two loops, a lockstep `hil run` and `hil replay --controller`."""
+and one preset played alike by `hil sim`'s two loops, a lockstep `hil run` and `hil replay --controller`; the
+controller's lead of the sensor (target.lead) exact on a point at constant velocity, within a age^2 / 2 at constant
+acceleration, and "off" the sensor's output unchanged."""
 from __future__ import annotations
 
 import math
@@ -93,6 +95,7 @@ def test_the_presets_are_froude_scaled_from_the_rig_file():
      "rig.target_sensor.laser_tracker.output_period_s"),
     (['target.sensor="rel-dgps"', "rig.target_sensor.rel_dgps.velocity_noise_mps=-0.1"],
      "target_sensor.rel_dgps.velocity_noise_mps"),
+    (['target.sensor="rel-dgps"', 'target.lead="vel"'], "target.lead"),
 ])
 def test_bad_sensor_config_is_refused_naming_the_key(overrides, key):
     with pytest.raises(ConfigError) as caught:
@@ -126,7 +129,7 @@ def test_a_sensor_with_nothing_to_add_is_the_truth_bit_for_bit():
                                                           "position_noise_vertical_m=0.0", "position_bias_sigma_m=0.0",
                                                           "velocity_noise_mps=0.0", "output_period_s=0.005",
                                                           "latency_s=0.0")]
-    identity = _series(['target.sensor="rel-dgps"', *zero])
+    identity = _series(['target.sensor="rel-dgps"', 'target.lead="acceleration"', *zero])  # nothing to lead either
     for name in SERIES:
         assert np.array_equal(getattr(truth, name), getattr(identity, name)), name
     late = _series(['target.sensor="rel-dgps"', *zero[:4]])  # the preset's hold and latency, no noise
@@ -134,11 +137,12 @@ def test_a_sensor_with_nothing_to_add_is_the_truth_bit_for_bit():
     assert not np.array_equal(truth.x_ref_local_m, late.x_ref_local_m)  # ... what the controller follows is not
 
 
-def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit():
+@pytest.mark.parametrize("lead", ["off", "velocity", "acceleration"])
+def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit(lead):
     from hil.review.series import SeriesCollector
     from hil.sim import compiled, loop
 
-    setup = build(load_scenario("ship-to-ship", ["duration_s=1.5", 'target.sensor="rel-dgps"']))
+    setup = build(load_scenario("ship-to-ship", ["duration_s=1.5", 'target.sensor="rel-dgps"', f'target.lead="{lead}"']))
     assert not compiled.unsupported(setup)
     collector = SeriesCollector(300, setup.plant.rig.geometry.base_offset_m)
     loop.run(setup, collector)
@@ -148,10 +152,14 @@ def test_the_compiled_loop_plays_a_sensor_preset_as_the_python_loop_bit_for_bit(
     for name in SERIES:
         assert np.array_equal(getattr(python, name), getattr(fast, name)), name
     assert not np.array_equal(truth.x_ref_local_m, fast.x_ref_local_m)  # the noise reached the reference
+    if lead != "off":  # and the lead changed what is followed
+        assert not np.array_equal(_series(['target.sensor="rel-dgps"', 'target.lead="off"']).x_ref_local_m,
+                                  fast.x_ref_local_m)
 
 
 @pytest.mark.slow
 def test_lockstep_with_a_sensor_preset_is_hil_sim_bit_for_bit_and_replays_exactly(tmp_path):
+    """With the default lead ("velocity"): the controller service leads the same outputs by the same ages."""
     preset = ["--set", "duration_s=1.0", "--set", 'target.sensor="rel-dgps"']
     code, said, err = run_hil("sim", "ship-to-ship", "--out", str(tmp_path / "sim.mcap"), "--quiet", *preset)
     assert code == 0, said + err
@@ -164,3 +172,62 @@ def test_lockstep_with_a_sensor_preset_is_hil_sim_bit_for_bit_and_replays_exactl
     # the controller replayed on the recorded target/state, through the same seeded sensor: the commands exactly
     code, said, err = run_hil("replay", str(tmp_path / "ls.mcap"), "--controller", "--quiet")
     assert code == 0 and "max |du| = 0.000e+00" in said, said + err
+
+
+# The lead (target.lead, crane_controller.target_follow.lead_sample): the sensor's output brought over its age.
+
+def _moving(t_s: float, v=(0.03, -0.05), a=(0.0, 0.0)):
+    """A point at constant acceleration a from velocity v at t = 0 (a = 0: constant velocity), as a TargetSample."""
+    from crane_controller.target_follow import TargetSample
+
+    return TargetSample(t_s, (0.01 + v[0] * t_s + 0.5 * a[0] * t_s**2, -0.02 + v[1] * t_s + 0.5 * a[1] * t_s**2),
+                        (v[0] + a[0] * t_s, v[1] + a[1] * t_s), a)
+
+
+def _sensed(lead: str, every: int, latency: int, n: int = 120, **motion):
+    """What the controller follows at each period of a noiseless sensor of `_moving`, led with `lead`, and the truth."""
+    from hil.sim.target import TargetSensing
+
+    sensing = TargetSensing(_params(every=every, latency=latency), seed=0, noise=False, lead=lead, control_dt_s=DT)
+    return [(sensing.measure(_moving(k * DT, **motion)), _moving(k * DT, **motion), sensing.model.age_periods)
+            for k in range(n)]
+
+
+@pytest.mark.parametrize("every, latency", [(1, 0), (3, 2), (6, 3)])
+def test_led_at_constant_velocity_a_point_at_constant_velocity_is_the_true_one(every, latency):
+    """No noise: the led point is the true one now (to rounding) however old the output; unled it lags by v age."""
+    led_off = zip(_sensed("velocity", every, latency), _sensed("off", every, latency))
+    for k, ((led, true, age), (off, _, _)) in enumerate(led_off):
+        if led is None:
+            assert k < latency
+            continue
+        assert age == latency + (k - latency) % every  # the latency, and the periods the output has been held
+        assert led.position_m == pytest.approx(true.position_m, abs=1e-15)
+        assert led.velocity_mps == true.velocity_mps and led.accel_mps2 == true.accel_mps2
+        lag = (true.position_m[0] - off.position_m[0], true.position_m[1] - off.position_m[1])
+        assert lag == pytest.approx((0.03 * age * DT, -0.05 * age * DT), abs=1e-15)
+
+
+def test_at_constant_acceleration_the_velocity_lead_is_off_by_half_a_age_squared_and_the_acceleration_lead_not():
+    a = (0.4, -0.9)
+    for (vel, true, age), (acc, _, _) in zip(_sensed("velocity", 6, 3, a=a), _sensed("acceleration", 6, 3, a=a)):
+        if vel is None:
+            continue
+        age_s = age * DT
+        for axis in (0, 1):
+            error = true.position_m[axis] - vel.position_m[axis]
+            assert abs(error) <= 0.5 * abs(a[axis]) * age_s**2 + 1e-15
+            assert error == pytest.approx(0.5 * a[axis] * age_s**2, abs=1e-15)  # the bound is what it costs
+        assert acc.position_m == pytest.approx(true.position_m, abs=1e-15)
+        assert acc.velocity_mps == pytest.approx(true.velocity_mps, abs=1e-15)
+
+
+def test_the_lead_off_passes_the_sensors_output_through_unchanged():
+    from crane_controller.target_follow import lead_sample
+
+    out = [m for m, _, _ in _sensed("off", 6, 3)]
+    assert all(lead_sample(m, 0.03, "off") is m for m in out if m is not None)
+    raw = RelativeSensorModel(_params(every=6, latency=3))
+    for k, m in enumerate(out):
+        s = raw.sample(tuple(x for part in _moving(k * DT)[1:] for x in part))
+        assert (m is None and s is None) or (*m.position_m, *m.velocity_mps, *m.accel_mps2) == s

@@ -65,6 +65,10 @@ class TargetSpec:
     # what the controller is given of the point: its stated motion ("truth"), or a relative-position sensor's
     # measurement (a preset of the rig file's [target_sensor], hil.plant.relative_sensor)
     sensor: Literal["truth", "laser-tracker", "rel-dgps"] = "truth"
+    # the controller's lead of the sensor's output over its age (latency + hold; crane_controller.target_follow.
+    # lead_sample): "off", at constant velocity (the default: it measured best), or at constant acceleration;
+    # nothing to lead with "truth" (docs/ship-to-ship.md, "Leading the sensor")
+    lead: Literal["off", "velocity", "acceleration"] = "velocity"
 
 
 @dataclass(frozen=True)
