@@ -73,3 +73,49 @@ def test_operator_drives_the_arm_state_and_the_setpoint(tmp_path, free_port, ses
     after = x_ref_global[(t > move_t + 2.1) & (t < move_t + 3.0)]
     assert np.allclose(before[-1], [1.2, 0.9], atol=0.02)
     assert np.allclose(after.mean(axis=0), [1.3, 0.8], atol=0.02)
+
+
+class _Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def nap(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def test_an_operator_request_answered_by_no_route_yet_is_asked_again_until_its_timeout():
+    """Just after a service reconnects the router may know no queryable of it yet: the query comes back empty at
+    once. It is asked again (every ASK_AGAIN_S) until the timeout; an empty answer that took the whole timeout
+    is final (nobody answered), so a request is never sent twice to a service that heard it."""
+    from hil.cli.operator import ASK_AGAIN_S, ask_until_answered
+
+    clock = _Clock()
+    asked = []
+
+    def route_after_three(timeout_s):  # empty at once three times, then the answer
+        asked.append(timeout_s)
+        return [b"reply"] if len(asked) > 3 else []
+
+    assert ask_until_answered(route_after_three, 2.0, clock, clock.nap) == [b"reply"]
+    assert len(asked) == 4 and asked[0] == 2.0 and asked[-1] == pytest.approx(2.0 - 3 * ASK_AGAIN_S)
+
+    clock, asked = _Clock(), []
+
+    def silent(timeout_s):  # a route to a service that does not answer: the whole timeout, then nothing
+        asked.append(timeout_s)
+        clock.now += timeout_s
+        return []
+
+    assert ask_until_answered(silent, 2.0, clock, clock.nap) == [] and asked == [2.0]
+
+    clock, asked = _Clock(), []
+
+    def never_routed(timeout_s):
+        asked.append(timeout_s)
+        return []
+
+    assert ask_until_answered(never_routed, 0.5, clock, clock.nap) == [] and clock.now <= 0.5 + 1e-9
+    assert len(asked) == round(0.5 / ASK_AGAIN_S)  # asked again until the timeout, then given up

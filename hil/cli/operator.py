@@ -50,9 +50,26 @@ def _client(args) -> OperatorClient:
     return OperatorClient(endpoints_from_args(args))
 
 
+ASK_AGAIN_S = 0.1  # an empty answer well before the timeout: no route yet (a service reconnecting), ask again
+
+
+def ask_until_answered(query, timeout_s: float, clock=time.monotonic, nap=time.sleep) -> list[bytes]:
+    """`query(timeout_s)`'s replies; while it comes back empty well before its timeout (the router knew no
+    queryable yet: just after a reconnect, it learns the service's again within a lease), asked again until
+    `timeout_s` has passed. An empty answer that took the whole timeout is final: nobody answered."""
+    deadline = clock() + timeout_s
+    while True:
+        remaining = deadline - clock()
+        replies = query(max(remaining, 0.0))
+        left = deadline - clock()
+        if replies or left <= ASK_AGAIN_S:
+            return replies
+        nap(ASK_AGAIN_S)
+
+
 def first_reply(client: OperatorClient, args, key: str, request: bytes, who: str) -> bytes:
     """The first answer of the queryable `key` (served by `who`), or OperatorFailed with what to check."""
-    replies = client.query(key, request, args.timeout_s)
+    replies = ask_until_answered(lambda timeout_s: client.query(key, request, timeout_s), args.timeout_s)
     if not replies:
         raise OperatorFailed(f"no {who} answered on {key} within {args.timeout_s:g} s "
                              f"(is session {args.session!r} running at {', '.join(client.endpoints.connect)}?)",
