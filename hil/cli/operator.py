@@ -2,7 +2,8 @@
 
 Each attaches to the session like a service (`--connect`, `--session`, `--mode`, `--zenoh-config`)
 but declares no liveliness token. Exit codes: 0 done; 1 refused by the session (the reason on one
-line); 3 no answer (no such session reachable at the endpoints given). Never a traceback.
+line); 3 no answer (no such session reachable at the endpoints given). Never a traceback. A request that
+finds no route yet (a service just reconnected) is asked again until `--timeout-s`.
 
     hil arm --connect tcp/127.0.0.1:7447 --session local
     hil setpoint 1.3 0.8 --duration-s 4
