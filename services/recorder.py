@@ -333,10 +333,13 @@ class Recorder:
         self._loss_seq += 1
         return msg.SerializeToString()
 
-    @staticmethod
-    def loss_text(gap: Gap) -> str:
+    def loss_text(self, gap: Gap) -> str:
+        """The event of a gap already in self.lost, with the session's totals so far: the events are throttled
+        (hil.messages.throttle), the recorder/loss records never are."""
+        total = sum(g.count for g in self.lost)
         return (f"{gap.topic} (boot {gap.boot}): {gap.count} samples lost, seq {gap.first_seq}..{gap.last_seq}, "
-                f"between t = {gap.after_t_s:.3f} s and t = {gap.before_t_s:.3f} s")
+                f"between t = {gap.after_t_s:.3f} s and t = {gap.before_t_s:.3f} s ({total} samples in "
+                f"{len(self.lost)} gaps so far, each in recorder/loss)")
 
     def session_time_s(self) -> float:
         return 0.0 if self.t0_ns is None else (time.time_ns() - self.t0_ns) / 1e9
@@ -377,11 +380,11 @@ class Recorder:
             self._write_crane_tf(self.crane_pairing.drain())
             final_gaps = self.ledger.gaps()
             now_ns = time.time_ns()
+            self.lost.extend(final_gaps)
             for gap in final_gaps:  # the session is over: straight into the file, not over Zenoh
                 self.mcap.write(self.loss_topic, self.loss_record(gap), now_ns, now_ns, self._loss_seq - 1)
                 self.mcap.write(self.events_topic, self.svc.event_payload(EventKind.RECORDING_LOSS, self.loss_text(gap),
                                                                           self.session_time_s()), now_ns, now_ns, 0)
-            self.lost.extend(final_gaps)
             clocks = self.clocks.summary()
             loss = {"lost_samples": sum(g.count for g in self.lost), "duplicates_skipped": self.ledger.duplicates,
                     "zenoh_reported_misses": self.zenoh_misses, "cache_asks": self.cache_asks,

@@ -173,6 +173,8 @@ def test_the_event_throttle_lets_a_burst_out_then_one_per_second_of_session_time
     said = [t for t in (0.0, 0.1, 0.2, 0.3, 0.4, 1.0, 1.3, 2.5, 2.6) if th.admit("invalid_input", t)]
     assert said == [0.0, 0.1, 0.2, 1.0, 2.5]  # 3 at once, then one token per second
     assert th.held == 4 and all(th.admit("safe_entered", 0.0) for _ in range(10))  # other kinds: never held
+    losses = EventThrottle(every_s=1.0, burst=3)  # the recorder's losses under scattered drops: the same bucket
+    assert sum(losses.admit("recording_loss", 0.01 * i) for i in range(100)) == 3  # 100 gaps in its first second
 
 
 def test_a_platform_state_beyond_what_its_platform_can_do_is_refused_naming_the_dof():

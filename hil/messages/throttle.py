@@ -7,7 +7,9 @@ state machine and Service.refuse both write it).
 """
 from __future__ import annotations
 
-THROTTLED_KINDS = frozenset({"invalid_input"})
+# Kinds that can come in floods: refused inputs, and the recorder's losses under scattered drops (each gap is
+# still a recorder/loss record and in the file's loss summary: only its event is throttled).
+THROTTLED_KINDS = frozenset({"invalid_input", "recording_loss"})
 THROTTLE_S = 1.0  # session time per event of a throttled kind, once the burst is spent
 THROTTLE_BURST = 5
 
