@@ -339,3 +339,64 @@ def test_every_service_hil_up_can_place_has_a_role_in_the_secure_profile():
         assert f'"hil/*/{service}/**"' in router and f'"hil/*/@live/{service}"' in router, service
         assert f'{{ id: "{service}", rules: ["{service}-own"' in router, service
         assert service in roles.split('"')[1].split(), (service, roles)
+
+
+def test_a_restarted_agent_adopts_the_services_its_predecessor_left_running(tmp_path):
+    """Agent A starts two services and dies without stopping them (its Supervisor is dropped); agent B, with the
+    same state directory, adopts both (each one announced), reports them running, and stops them: the processes
+    are gone. A recorded pid whose start time differs (a reused pid) is not adopted, and a garbage state file
+    gives one line and adopts nothing."""
+    import json
+
+    import psutil
+
+    from hil.launch.agent import Supervisor
+    from hil.launch.agent_state import state_path
+
+    child = tmp_path / "python"  # stands in for the interpreter: runs until it is signalled
+    child.write_text("#!/bin/sh\nwhile :; do sleep 1; done\n")
+    child.chmod(0o755)
+    events: list[proto.ProcessEvent] = []
+    a = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lambda _line: None)
+    assert a.start(proto.StartRequest("lab", "recorder", ("--out", "x.mcap"))).ok
+    assert a.start(proto.StartRequest("lab", "controller", (), RestartPolicy("on-failure", 2))).ok
+    pids = {p.service: p.pid for p in a.infos()}
+    del a  # dies: nobody stops its services (they run in their own process groups)
+    lines: list[str] = []
+    b = Supervisor("rig", tmp_path, lambda p: events.append(proto.decode_event(p)), python=str(child), say=lines.append)
+    try:
+        adopted = b.adopt()
+        b.announce(adopted)
+        assert sorted(m.service for m in adopted) == ["controller", "recorder"], lines
+        assert sorted((e.kind, e.service, e.pid) for e in events) == [
+            ("adopted", "controller", pids["controller"]), ("adopted", "recorder", pids["recorder"])]
+        status = {p.service: p for p in proto.decode_reply(b.handle(proto.encode(proto.StatusRequest()))).processes}
+        assert {s: (p.state, p.pid, p.adopted) for s, p in status.items()} == {
+            s: ("running", pid, True) for s, pid in pids.items()}
+        assert status["controller"].restart_policy == "on-failure" and status["recorder"].exit_code is None
+        reply = b.stop(proto.StopRequest("lab", None, 5.0))
+        assert {(p.service, p.state, p.exit_code) for p in reply.processes} == {
+            ("recorder", "exited", None), ("controller", "exited", None)}  # stopped; their codes are unknown
+        assert not any(psutil.pid_exists(pid) and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+                       for pid in pids.values())
+    finally:
+        b.stop_everything(timeout_s=5.0)
+
+    c = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lambda _line: None)
+    try:
+        assert c.start(proto.StartRequest("lab", "recorder", ())).ok
+        pid = c.infos()[0].pid
+        path = state_path(tmp_path, "rig")
+        state = json.loads(path.read_text())
+        state["services"][0]["create_time_s"] -= 5.0  # the pid is another process's now
+        path.write_text(json.dumps(state))
+        lines.clear()
+        d = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append)
+        assert d.adopt() == [] and d.infos() == ()
+        assert lines == [f"hil agent rig: recorder of session lab (pid {pid}) is gone"], lines
+        path.write_text("{not json")
+        lines.clear()
+        assert Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append).adopt() == []
+        assert len(lines) == 1 and "not JSON" in lines[0] and lines[0].endswith("adopting nothing"), lines
+    finally:
+        c.stop_everything(timeout_s=5.0)

@@ -29,13 +29,18 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import psutil
+
 from hil.launch import protocol as proto
+from hil.launch.agent_state import ServiceRecord, StateError, find_process, identity, read_state, state_path, write_state
 from hil.launch.policy import ACTUATOR_SERVICES, PolicyError, RestartPolicy, effective_policy, restarted_out, service_argv, should_restart
 from hil.transport.config import ZenohConfigError, add_common_flags, endpoints_from_args
 from hil.session.heartbeat import heartbeat_of
 from hil.session.rt_lease import HostBusy, RealTimeLease
 
 STDERR_TAIL_LINES = 20
+ADOPTED_POLL_S = 0.2  # how often an adopted process (not our child: no wait) is looked at
+ADOPTED_NOTE = "adopted, exit code unknown (not this agent's child); never restarted automatically"
 DESCRIPTION = "Start, stop and watch heave-hil services on this host (one agent per machine)."
 
 
@@ -48,7 +53,10 @@ class Managed:
     flags: list[str]
     policy: RestartPolicy
     log_path: Path
-    process: subprocess.Popen | None = None
+    process: subprocess.Popen | None = None  # a child of this agent
+    adopted: psutil.Process | None = None  # or a predecessor's child, adopted: watched by polling
+    identity: tuple[float, tuple[str, ...]] | None = None  # (create_time_s, cmdline) of the process, for a successor
+    adoption_note: str = ""  # what its adoption could not do (the real-time lease)
     restarts: int = 0
     stop_requested: bool = False
     stderr_tail: deque = field(default_factory=lambda: deque(maxlen=STDERR_TAIL_LINES))
@@ -58,19 +66,75 @@ class Managed:
         """Started with real-time scheduling: it needs the host's real-time lease."""
         return "--rt-priority" in self.flags[::2]
 
+    @property
+    def pid(self) -> int:
+        if self.process is not None:
+            return self.process.pid
+        return self.adopted.pid if self.adopted is not None else 0
+
+    def running(self) -> bool:
+        if self.process is not None:
+            return self.process.poll() is None
+        return self.adopted is not None and _adopted_alive(self.adopted)
+
+    def exit_code(self) -> int | None:
+        """The exit code of an exited child; None while it runs, and always for an adopted process (unknown)."""
+        return self.process.poll() if self.process is not None else None
+
+    def wait(self, timeout_s: float) -> bool:
+        """Until the process ends or `timeout_s` passes: whether it ended."""
+        if self.process is not None:
+            try:
+                self.process.wait(timeout_s)
+                return True
+            except subprocess.TimeoutExpired:
+                return False
+        deadline = time.monotonic() + timeout_s
+        while self.running():
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(min(ADOPTED_POLL_S, max(0.0, deadline - time.monotonic())))
+        return True
+
+    def signal(self, signum: int) -> None:
+        """To the service's process group (its own: started with start_new_session)."""
+        if self.pid and self.running():
+            try:
+                os.killpg(self.pid, signum)
+                if signum == signal.SIGTERM:
+                    os.killpg(self.pid, signal.SIGCONT)  # a SIGSTOPped service handles its SIGTERM too
+            except ProcessLookupError:
+                pass
+
     def info(self) -> proto.ProcessInfo:
-        code = self.process.poll() if self.process is not None else None
-        return proto.ProcessInfo(self.session, self.service, self.process.pid if self.process else 0,
-                                 "running" if code is None else "exited", code, self.restarts, self.policy.mode,
-                                 str(self.log_path), tuple(self.stderr_tail)[-5:])
+        return proto.ProcessInfo(self.session, self.service, self.pid, "running" if self.running() else "exited",
+                                 self.exit_code(), self.restarts, self.policy.mode, str(self.log_path),
+                                 tuple(self.stderr_tail)[-5:], adopted=self.adopted is not None)
+
+    def record(self) -> ServiceRecord | None:
+        """What the state file keeps of it (None: nothing runs)."""
+        if self.identity is None or not self.running():
+            return None
+        return ServiceRecord(self.session, self.service, self.pid, self.identity[0], self.identity[1],
+                             tuple(self.flags), self.policy, self.restarts, str(self.log_path))
+
+
+def _adopted_alive(process: psutil.Process) -> bool:
+    try:  # is_running compares the start time too: a reused pid is not ours
+        return process.is_running() and process.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
 
 
 class Supervisor:
     """The agent's processes; `handle(payload) -> payload` is the request queryable's body."""
 
-    def __init__(self, host: str, log_dir: Path, publish, python: str = sys.executable):
+    def __init__(self, host: str, log_dir: Path, publish, python: str = sys.executable, state_dir: Path | None = None,
+                 say=lambda line: print(line, file=sys.stderr, flush=True)):
         self.host = host
         self.log_dir = log_dir
+        self.state_path = state_path(state_dir or log_dir, host)
+        self.say = say  # one line for the agent's operator (stderr)
         self.publish = publish  # bytes -> None: the event publisher
         self.python = python
         self.lock = threading.Lock()
@@ -101,9 +165,9 @@ class Supervisor:
         service_argv(self.python, req.service, list(req.flags))  # refuses before anything starts
         with self.lock:
             old = self.procs.get((req.session, req.service))
-            if old is not None and old.process is not None and old.process.poll() is None:
+            if old is not None and old.running():
                 return proto.Reply(False, f"{self.host}: {req.service} of session {req.session} already runs "
-                                          f"(pid {old.process.pid})", (old.info(),))
+                                          f"(pid {old.pid})", (old.info(),))
             if "--rt-priority" in req.flags[::2] and req.session not in self.leases:
                 try:  # flock is per open file: this agent's lease for another session refuses it too, naming that one
                     self.leases[req.session] = RealTimeLease(req.session).acquire()
@@ -127,6 +191,11 @@ class Supervisor:
         m.process = subprocess.Popen(service_argv(self.python, m.service, flags), stdout=log,
                                      stderr=subprocess.PIPE, text=True, start_new_session=True)
         log.close()  # the child holds its own descriptor
+        try:  # Popen returns after the exec: this is the service's own command line
+            m.identity = identity(m.process.pid)
+        except psutil.Error:
+            m.identity = None  # already gone: its watcher reports the exit
+        self._save()
         self._event(m, "restarted" if m.restarts else "started")
         threading.Thread(target=self._watch, args=(m, m.process), daemon=True,
                          name=f"watch-{m.session}-{m.service}").start()
@@ -151,10 +220,69 @@ class Supervisor:
                         else f"restart policy {m.policy.mode}, {m.restarts} of {m.policy.max_restarts} restarts used")
             if not restart:
                 self._release_if_done(m.session)  # before the event: who sees the exit finds the lease free
+                self._save()
             self._event(m, "stopped" if m.stop_requested else "exited", code, restarting=restart, detail=note)
             if restart:
                 m.restarts += 1
                 self._spawn(m)
+
+    def _watch_adopted(self, m: Managed) -> None:
+        """An adopted process ends unseen by wait(): looked at every ADOPTED_POLL_S; its code stays unknown."""
+        while m.running():
+            time.sleep(ADOPTED_POLL_S)
+        with self.lock:
+            if self.procs.get((m.session, m.service)) is not m and not m.stop_requested:
+                return  # replaced by a new start
+            self._release_if_done(m.session)
+            self._save()
+            self._event(m, "stopped" if m.stop_requested else "exited", None, detail=ADOPTED_NOTE)
+
+    # -- adoption (at start, before any request) ------------------------------------------------
+    def adopt(self) -> list[Managed]:
+        """Take over the services the previous agent of this host left running (its state file): each whose
+        pid, start time and command line still match. Says one line per adopted or gone service, or why the
+        file is unusable; the adopted ones are announced by `announce` (once events can go out)."""
+        try:
+            records = read_state(self.state_path, self.host)
+        except StateError as exc:
+            self.say(f"hil agent {self.host}: {exc}; adopting nothing")
+            return []
+        adopted = []
+        with self.lock:
+            for r in records:
+                process = find_process(r)
+                if process is None:
+                    self.say(f"hil agent {self.host}: {r.service} of session {r.session} (pid {r.pid}) is gone")
+                    continue
+                m = Managed(r.session, r.service, list(r.flags), r.policy, Path(r.log_path), adopted=process,
+                            identity=(r.create_time_s, r.cmdline), restarts=r.restarts)
+                if m.real_time and r.session not in self.leases:
+                    try:  # its holder, the previous agent, is dead: the kernel dropped its flock
+                        self.leases[r.session] = RealTimeLease(r.session).acquire()
+                    except HostBusy as exc:
+                        m.adoption_note = f"real-time lease not taken back: {exc}"
+                        self.say(f"hil agent {self.host}: {r.service} of session {r.session}: {m.adoption_note}")
+                self.procs[(r.session, r.service)] = m
+                adopted.append(m)
+                self.say(f"hil agent {self.host}: adopted {r.service} of session {r.session} pid {r.pid}")
+            self._save()
+        for m in adopted:
+            threading.Thread(target=self._watch_adopted, args=(m,), daemon=True,
+                             name=f"watch-{m.session}-{m.service}").start()
+        return adopted
+
+    def announce(self, adopted: list[Managed]) -> None:
+        """An "adopted" event per adopted service: `hil up` knows its services are supervised again."""
+        for m in adopted:
+            self._event(m, "adopted", detail="; ".join(filter(None, (ADOPTED_NOTE, m.adoption_note))))
+
+    def _save(self) -> None:
+        """Under self.lock (or before any thread runs): the state file holds what runs now."""
+        records = [r for r in (m.record() for m in self.procs.values()) if r is not None]
+        try:
+            write_state(self.state_path, self.host, records)
+        except OSError as exc:  # supervision goes on; only a successor's adoption is lost
+            self.say(f"hil agent {self.host}: state file not written: {exc}")
 
     def stop(self, req: proto.StopRequest) -> proto.Reply:
         with self.lock:
@@ -163,22 +291,18 @@ class Supervisor:
             for m in targets:
                 m.stop_requested = True
         for m in targets:  # every one signalled first, then each awaited: stops run in parallel
-            if m.process is not None and m.process.poll() is None:
-                _signal(m.process, signal.SIGTERM)
+            m.signal(signal.SIGTERM)
         deadline = time.monotonic() + req.timeout_s
         for m in targets:
-            if m.process is None:
-                continue
-            try:
-                m.process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                _signal(m.process, signal.SIGKILL)
-                m.process.wait()
+            if not m.wait(max(0.0, deadline - time.monotonic())):
+                m.signal(signal.SIGKILL)
+                m.wait(req.timeout_s)
         infos = tuple(m.info() for m in targets)
         with self.lock:
             for m in targets:
                 self.procs.pop((m.session, m.service), None)
             self._release_if_done(req.session)
+            self._save()
         return proto.Reply(True, processes=infos)
 
     def _release_if_done(self, session: str) -> None:
@@ -186,8 +310,7 @@ class Supervisor:
         lease = self.leases.get(session)
         if lease is None:
             return
-        if any(m.session == session and m.real_time and m.process is not None and m.process.poll() is None
-               for m in self.procs.values()):
+        if any(m.session == session and m.real_time and m.running() for m in self.procs.values()):
             return
         lease.release()
         del self.leases[session]
@@ -198,7 +321,7 @@ class Supervisor:
 
     def _event(self, m: Managed, kind: str, code: int | None = None, *, restarting: bool = False,
                detail: str = "") -> None:
-        event = proto.ProcessEvent(self.host, m.session, m.service, kind, m.process.pid if m.process else 0, code,
+        event = proto.ProcessEvent(self.host, m.session, m.service, kind, m.pid, code,
                                    m.restarts, m.stop_requested, restarting, detail, tuple(m.stderr_tail)[-3:])
         try:
             self.publish(proto.encode(event))
@@ -206,18 +329,11 @@ class Supervisor:
             print(f"hil agent {self.host}: event not published: {exc}", file=sys.stderr)
 
 
-def _signal(process: subprocess.Popen, signum: int) -> None:
-    try:
-        os.killpg(process.pid, signum)
-        if signum == signal.SIGTERM:
-            os.killpg(process.pid, signal.SIGCONT)  # a SIGSTOPped service handles its SIGTERM too
-    except ProcessLookupError:
-        pass
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", required=True, help="this host's name in manifests (one Zenoh key chunk)")
     parser.add_argument("--log-dir", default=None, help="service logs (default: out/agent-<host>)")
+    parser.add_argument("--state-dir", default=None,
+                        help="where the agent keeps what it runs, for the agent after it to adopt (default: --log-dir)")
     parser.add_argument("--lease-ms", type=int, default=1000, help="Zenoh link lease of the agent (ms)")
     add_common_flags(parser)
 
@@ -239,9 +355,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         endpoints = endpoints_from_args(args)
         holder: dict = {}
-        supervisor = Supervisor(args.host, Path(args.log_dir or f"out/agent-{args.host}"),
-                                lambda payload: holder["link"].publish_event(payload))
+        log_dir = Path(args.log_dir or f"out/agent-{args.host}")
+        supervisor = Supervisor(args.host, log_dir, lambda payload: holder["link"].publish_event(payload),
+                                state_dir=Path(args.state_dir) if args.state_dir else log_dir)
+        adopted = supervisor.adopt()  # before the link: the first request already finds them
         link = holder["link"] = AgentLink(args.host, endpoints, supervisor.handle, lease_ms=args.lease_ms).open()
+        supervisor.announce(adopted)
     except (ZenohConfigError, KeyExprError) as exc:
         print(f"hil agent: {exc}", file=sys.stderr)
         return 2

@@ -7,7 +7,8 @@ was wrong; an agent answers a bad request with ``{"ok": false, "error": ...}``.
     StartRequest(session, service, flags, restart)   -> Reply(ok, error, processes)
     StopRequest(session, services | None, timeout_s) -> Reply(ok, error, processes)   (None: all)
     StatusRequest()                                  -> Reply(ok, error, processes)
-    ProcessEvent: what the agent publishes when a process starts, exits, restarts or is stopped.
+    ProcessEvent: what the agent publishes when a process starts, exits, restarts or is stopped, and, after
+                  a restart of the agent, per service of its predecessor's it adopted (hil.launch.agent).
 """
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ from dataclasses import asdict, dataclass, field
 from hil.launch.policy import RestartPolicy
 
 OPS = ("start", "stop", "status")
-EVENT_KINDS = ("started", "exited", "restarted", "stopped", "preparing")  # preparing: a heartbeat of progress (detail: what)
+# preparing: a heartbeat of progress (detail: what); adopted: a new agent took the service over from its predecessor
+EVENT_KINDS = ("started", "exited", "restarted", "stopped", "preparing", "adopted")
 
 
 class ProtocolError(ValueError):
@@ -50,11 +52,12 @@ class ProcessInfo:
     service: str
     pid: int
     state: str  # "running" | "exited"
-    exit_code: int | None
+    exit_code: int | None  # None while it runs, and for an adopted process (not the agent's child: unknown)
     restarts: int
     restart_policy: str
     log: str  # the process's log file on the agent's host
     stderr_tail: tuple[str, ...] = ()
+    adopted: bool = False  # started by the agent before this one (hil.launch.agent)
 
 
 @dataclass(frozen=True)
