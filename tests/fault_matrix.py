@@ -52,9 +52,9 @@ AGENT_ROWS = {mode: (
     _row("agent", mode, KILL,
          "unaffected: runs to the end (no agent is on the loop's path)",
          "torn: nobody can stop the recorder (readable up to its last flush; `hil recover`)",
-         "`agent of host h1 gone (the agent, or its link): its services run on unsupervised` at once; at the end "
-         "`FAILED: <service> on host h1 not stopped`, one per service, exit 1 (they run on, orphaned: stop them "
-         "by hand)",
+         "`agent of host h1 gone (the agent, or its link): its services run on unsupervised` at once; at the end, "
+         "after 10 s for an agent to be back, `FAILED: <service> on host h1 not stopped`, one per service, exit 1 "
+         "(they run on, orphaned: stop them by hand, or start the agent again: it adopts them)",
          "not needed",
          f"{UP}[{mode}-agent-kill]"),
     _row("agent", mode, STOP,
@@ -210,9 +210,9 @@ ROWS: tuple[Row, ...] = (
          f"{UP}[real-time-router-restart]"),
     _row("agent", RT, RESTART,
          "unaffected: runs to the end",
-         "torn: the new agent does not know its predecessor's services, so nobody stops the recorder",
-         "`agent of host h1 gone`, `agent of host h1 back`; at the end `FAILED: <service> on host h1 not "
-         "stopped` (the new agent does not know them), exit 1",
+         "closed cleanly: the new agent adopts the recorder (from its state file) and stops it at the end",
+         "`agent of host h1 gone`, `<service> adopted by the new agent of h1` for each service, `agent of host h1 "
+         "back`; at the end `stopped <service> on h1 (adopted: exit code unknown)`, exit 0",
          "not needed",
          f"{UP}[real-time-agent-restart]"),
     _row("router", LS, RESTART,
@@ -231,8 +231,9 @@ ROWS: tuple[Row, ...] = (
          f"{UP}[lockstep-recorder-restart]"),
     _row("agent", LS, RESTART,
          "unaffected: runs to the end",
-         "torn: the new agent does not know its predecessor's services, so nobody stops the recorder",
-         "`agent of host h1 gone`; at the end `FAILED: <service> on host h1 not stopped`, exit 1",
+         "closed cleanly: the new agent adopts the recorder (from its state file) and stops it at the end",
+         "`agent of host h1 gone`, `<service> adopted by the new agent of h1` for each service, `agent of host h1 "
+         "back`; at the end `stopped <service> on h1 (adopted: exit code unknown)`, exit 0",
          "not needed",
          f"{UP}[lockstep-agent-restart]"),
 )

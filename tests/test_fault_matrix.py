@@ -351,20 +351,25 @@ def test_up_fault(case, tmp_path, free_port):
         code, said = up.finish()
     finally:
         up.close()
-    assert code == (0 if fault == "stop" else 1), said
+    assert code == (0 if fault == "stop" or case.endswith("agent-restart") else 1), said
     rec = open_recording(tmp_path / "fx.mcap")
     states = rec.stream("hil/fx/plant/state")
     runs = [v for v, _a, _b in segments(list(states["arm_state"]))]
     not_armed_is_still(states)
     if service == "agent":
         assert "agent of host h1 gone (the agent, or its link): its services run on unsupervised" in said, said
-    if service == "agent" and fault in ("kill", "restart"):
+    if service == "agent" and fault == "kill":
         for name in ("recorder", "platform", "plant", "controller"):
             assert f"FAILED: {name} on host h1 not stopped: its agent did not answer" in said, said
         assert rec.truncated and len(states) > 100  # the loop ran on; nobody closed the file
         assert "SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx"), runs  # RT: a stall may
-        if fault == "restart" and mode == RT:  # a lockstep run may end before the new agent is up
-            assert "agent of host h1 back" in said, said
+    elif service == "agent" and fault == "restart":  # the new agent adopts the services and stops them at the end
+        assert "agent of host h1 back" in said and "not stopped" not in said, said
+        for name in ("recorder", "platform", "plant", "controller"):
+            assert re.search(rf"^{name} adopted by the new agent of h1 pid={up.pids[name]} ", said, re.M), said
+            assert f"stopped {name} on h1 (adopted: exit code unknown)" in said, said
+        assert not rec.truncated and len(states) > 100, len(states)  # closed by the recorder's own SIGTERM path
+        assert "SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx"), runs
     elif service == "agent":  # stopped 2 s: gone, back, and it stops its services at the end
         assert "agent of host h1 back" in said and "not stopped" not in said, said
         assert not rec.truncated and ("SAFE" not in runs if mode == LS else not unexplained_safe(rec, "fx")), runs

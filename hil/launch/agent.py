@@ -40,7 +40,7 @@ from hil.session.rt_lease import HostBusy, RealTimeLease
 
 STDERR_TAIL_LINES = 20
 ADOPTED_POLL_S = 0.2  # how often an adopted process (not our child: no wait) is looked at
-ADOPTED_NOTE = "adopted, exit code unknown (not this agent's child); never restarted automatically"
+ADOPTED_NOTE = "not this agent's child: its exit code is unknown, and it is never restarted automatically"
 DESCRIPTION = "Start, stop and watch heave-hil services on this host (one agent per machine)."
 
 

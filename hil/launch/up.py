@@ -40,6 +40,7 @@ from hil.session.run import (
 
 AGENT_TIMEOUT_S = 3.0
 STOP_TIMEOUT_S = 6.0
+AGENT_BACK_WAIT_S = 10.0  # at the end, how long a host whose agent is gone is given to get one back (a restart)
 
 
 class UpError(RuntimeError):
@@ -54,6 +55,8 @@ class Tracked:
     host: str
     stopping: bool = False
     exit_code: int | None = None
+    stopped: bool = False  # its agent answered the stop: it no longer runs (an adopted one's code is unknown)
+    adopted: bool = False  # a restarted agent took it over from its predecessor
 
 
 def scenario_overrides(m: Manifest) -> list[str]:
@@ -170,6 +173,7 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
     exits_lock = threading.Lock()
     recorder_restarts: list[int] = []  # a restarted recorder writes a new file: the session's record is split
     agents_gone: set[str] = set()  # hosts whose agent went away during the session (and is not back)
+    agents_back = threading.Condition()  # notified when a gone agent is back
     try:
         node, tick_pub = open_runner_node(session, m.operator_endpoints(), mode, inbox, say)
     except Exception as exc:  # zenoh: router unreachable, credentials refused
@@ -203,6 +207,10 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
             if ev.kind in ("exited", "stopped"):
                 with exits_lock:
                     exits.append(ev)
+            if ev.kind == "adopted":
+                if ev.service in tracked:
+                    tracked[ev.service].adopted = True
+                say(f"{ev.service} adopted by the new agent of {host} pid={ev.pid} ({ev.detail})")
             if ev.kind == "restarted":
                 say(f"{ev.service} restarted on {host} (restart {ev.restarts}) pid={ev.pid}")
                 if ev.service == "recorder":
@@ -213,14 +221,16 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
         def on_agent_token(host: str, alive: bool) -> None:  # the loop does not need its agent: said, not ended
             if host not in m.hosts_in_use():
                 return
-            if not alive and host not in agents_gone:
-                agents_gone.add(host)
-                say(f"agent of host {host} gone (the agent, or its link): its services run on unsupervised (an exit "
-                    "of theirs is not reported, and they cannot be stopped until it is back)")
-            elif alive and host in agents_gone:
-                agents_gone.discard(host)
-                say(f"agent of host {host} back (a restarted agent does not know the services its predecessor "
-                    "started: `hil up` says so when it stops them)")
+            with agents_back:
+                if not alive and host not in agents_gone:
+                    agents_gone.add(host)
+                    say(f"agent of host {host} gone (the agent, or its link): its services run on unsupervised (an "
+                        "exit of theirs is not reported, and they cannot be stopped until it is back)")
+                elif alive and host in agents_gone:
+                    agents_gone.discard(host)
+                    agents_back.notify_all()
+                    say(f"agent of host {host} back (a restarted agent adopts the services its predecessor left "
+                        "running: `<service> adopted` for each)")
 
         agents.watch_tokens(on_agent_token)
 
@@ -237,7 +247,8 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                 else:
                     t.exit_code = ev.exit_code
                     t.stopping = True
-                    failures.append(f"{ev.service} on host {ev.host} exited with {ev.exit_code}"
+                    code = "an unknown code" if ev.exit_code is None else ev.exit_code  # None: adopted, not its child
+                    failures.append(f"{ev.service} on host {ev.host} exited with {code}"
                                     + (f" ({ev.detail})" if ev.detail else "") + (f": {tail}" if tail else ""))
 
         ready: set[str] = set()
@@ -269,19 +280,19 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
         if str(exc) not in failures:
             failures.append(str(exc))
     finally:
-        exit_codes = stop_services(agents, m, tracked, say, gone=agents_gone)
+        exit_codes = stop_services(agents, m, tracked, say, gone=agents_gone, back=agents_back)
         node.close()
     if recorder_restarts:
         files = [str(out_path)] + [restarted_out(str(out_path), k) for k in recorder_restarts]
         failures.append(f"the recording is split: the recorder was restarted {len(recorder_restarts)} time(s), so "
                         f"{', '.join(files)} each hold a part and the gaps between them are lost "
                         "(`hil recover` rewrites a torn one whole)")
-    for service in tracked:  # a service nobody could stop (or that no agent knows any more) is no clean end
-        if exit_codes.get(service) is None:
-            failures.append(f"{service} on host {tracked[service].host} not stopped: its agent did not answer; it may "
+    for service, t in tracked.items():  # a service nobody could stop (or that no agent knows any more) is no clean end
+        if not t.stopped:
+            failures.append(f"{service} on host {t.host} not stopped: its agent did not answer; it may "
                             f"still run (`hil down {manifest_path}` once the agent is back, or stop it by hand)")
     metrics, verdict = None, None
-    if out_path.exists() and exit_codes.get("recorder") == 0:  # the recording is readable from here
+    if out_path.exists() and recorder_closed(exit_codes, tracked.get("recorder"), out_path):  # readable from here
         from hil.review.series import load_session
         from hil.review.verdict import of_recording as verdict_of_recording
 
@@ -299,13 +310,31 @@ def up(manifest_path: str, *, verbose: bool = True, run_timeout_s: float | None 
                       metrics, events, exit_codes, verdict=verdict)
 
 
-def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say, gone: set[str] = frozenset()
-                  ) -> dict[str, int | None]:
+def recorder_closed(exit_codes: dict[str, int | None], recorder: Tracked | None, out_path: Path) -> bool:
+    """The recorder ended cleanly: exit 0, or, adopted by a restarted agent (its code unknown), stopped with its
+    file complete (summary and footer written)."""
+    if exit_codes.get("recorder") == 0:
+        return True
+    if recorder is None or not (recorder.adopted and recorder.stopped and exit_codes.get("recorder") is None):
+        return False
+    from hil.recording.reader import open_recording
+
+    return not open_recording(out_path).truncated
+
+
+def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say, gone: set[str] = frozenset(),
+                  back: threading.Condition | None = None) -> dict[str, int | None]:
     """Stop what was started: the recorder after the others (it records their last words). A host whose
-    agent is gone (`gone`) is not asked: nobody would answer, and its services' codes stay unknown."""
+    agent is gone (`gone`) is given AGENT_BACK_WAIT_S to get one back (`back` is notified then; a restarted
+    agent adopts its predecessor's services); if none is back it is not asked, and its services' codes stay unknown."""
     codes: dict[str, int | None] = {}
     for t in tracked.values():
         t.stopping = True
+    waiting = sorted({t.host for t in tracked.values()} & set(gone))
+    if waiting and back is not None:
+        say(f"stop: waiting up to {AGENT_BACK_WAIT_S:g} s for the agent of {', '.join(waiting)} to be back")
+        with back:
+            back.wait_for(lambda: not set(waiting) & set(gone), AGENT_BACK_WAIT_S)
     first = [s for s in STOP_ORDER if s in tracked and s != "recorder"]
     for group in (first, ["recorder"] if "recorder" in tracked else []):
         by_host: dict[str, list[str]] = {}
@@ -313,7 +342,8 @@ def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say, gone: s
             by_host.setdefault(tracked[service].host, []).append(service)
         for host in sorted(set(by_host) & set(gone)):
             say(f"stop on {host}: its agent is gone; not stopped: {', '.join(by_host.pop(host))}")
-        threads = [threading.Thread(target=_stop_on_host, args=(agents, m.session.name, host, services, codes, say))
+        threads = [threading.Thread(target=_stop_on_host, args=(agents, m.session.name, host, services, codes, say,
+                                                                 tracked))
                    for host, services in by_host.items()]
         for th in threads:
             th.start()
@@ -322,7 +352,8 @@ def stop_services(agents, m: Manifest, tracked: dict[str, Tracked], say, gone: s
     return codes
 
 
-def _stop_on_host(agents, session: str, host: str, services: list[str], codes: dict, say) -> None:
+def _stop_on_host(agents, session: str, host: str, services: list[str], codes: dict, say,
+                  tracked: dict[str, Tracked]) -> None:
     try:
         reply = _request(agents, host, proto.StopRequest(session, tuple(services), STOP_TIMEOUT_S),
                          STOP_TIMEOUT_S + AGENT_TIMEOUT_S)
@@ -333,6 +364,11 @@ def _stop_on_host(agents, session: str, host: str, services: list[str], codes: d
         return
     for p in reply.processes:
         codes[p.service] = p.exit_code
+        if p.service in tracked:
+            tracked[p.service].stopped = p.state == "exited"
+            tracked[p.service].adopted |= p.adopted
+            if p.adopted:
+                say(f"stopped {p.service} on {host} (adopted: exit code unknown)")
 
 
 def down(manifest_path: str) -> tuple[list[str], list[str]]:
@@ -353,7 +389,8 @@ def down(manifest_path: str) -> tuple[list[str], list[str]]:
             except UpError as exc:
                 problems.append(str(exc))
                 continue
-            stopped = ", ".join(f"{p.service} (exit {p.exit_code})" for p in reply.processes) or "nothing running"
+            stopped = ", ".join(f"{p.service} (exit {'unknown: adopted' if p.adopted else p.exit_code})"
+                                for p in reply.processes) or "nothing running"
             lines.append(f"{host}: {stopped}")
     finally:
         agents.close()
@@ -384,7 +421,8 @@ def host_status(manifest_path: str) -> tuple[list[str], list[str]]:
             for service in placed:
                 p = procs.get(service)
                 parts.append(f"{service} not started" if p is None else
-                             f"{service} {p.state} pid={p.pid}" + (f" exit={p.exit_code}" if p.exit_code is not None else "")
+                             f"{service} {p.state} pid={p.pid}" + (" adopted" if p.adopted else "")
+                             + (f" exit={p.exit_code}" if p.exit_code is not None else "")
                              + (f" restarts={p.restarts}" if p.restarts else ""))
             lines.append(f"host {host}: agent up; " + ("; ".join(parts) or "no services placed"))
     finally:
