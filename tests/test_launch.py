@@ -342,34 +342,51 @@ def test_every_service_hil_up_can_place_has_a_role_in_the_secure_profile():
 
 
 def test_a_restarted_agent_adopts_the_services_its_predecessor_left_running(tmp_path):
-    """Agent A starts two services and dies without stopping them (its Supervisor is dropped); agent B, with the
-    same state directory, adopts both (each one announced), reports them running, and stops them: the processes
-    are gone. A recorded pid whose start time differs (a reused pid) is not adopted, and a garbage state file
-    gives one line and adopts nothing."""
+    """Agent A (a process of its own) starts two services and is killed -9; agent B, with the same state
+    directory, adopts both (each one announced), reads their stderr again, reports them running, and stops
+    them: the processes are gone. A recorded pid whose start time differs (a reused pid) is not adopted, and a
+    garbage state file gives one line and adopts nothing."""
     import json
+    import subprocess
+    import sys
+    import threading
 
     import psutil
 
     from hil.launch.agent import Supervisor
     from hil.launch.agent_state import state_path
 
-    child = tmp_path / "python"  # stands in for the interpreter: runs until it is signalled
-    child.write_text("#!/bin/sh\nwhile :; do sleep 1; done\n")
+    child = tmp_path / "python"  # stands in for the interpreter: says it is alive on stderr until it is signalled
+    child.write_text("#!/bin/sh\ntrap '' PIPE\nwhile :; do echo \"preparing $2: alive\" >&2; sleep 0.2; done\n")
     child.chmod(0o755)
+    agent_a = (f"import json, os, signal; from pathlib import Path; from hil.launch import protocol as proto\n"
+               f"from hil.launch.agent import Supervisor; from hil.launch.policy import RestartPolicy\n"
+               f"a = Supervisor('rig', Path({str(tmp_path)!r}), lambda p: None, python={str(child)!r})\n"
+               f"assert a.start(proto.StartRequest('lab', 'recorder', ('--out', 'x.mcap'))).ok\n"
+               f"assert a.start(proto.StartRequest('lab', 'controller', (), RestartPolicy('on-failure', 2))).ok\n"
+               f"print(json.dumps({{p.service: p.pid for p in a.infos()}}), flush=True)\n"
+               f"os.kill(os.getpid(), signal.SIGKILL)\n")
+    done = subprocess.run([sys.executable, "-c", agent_a], capture_output=True, text=True, timeout=60)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    pids = json.loads(done.stdout)
     events: list[proto.ProcessEvent] = []
-    a = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lambda _line: None)
-    assert a.start(proto.StartRequest("lab", "recorder", ("--out", "x.mcap"))).ok
-    assert a.start(proto.StartRequest("lab", "controller", (), RestartPolicy("on-failure", 2))).ok
-    pids = {p.service: p.pid for p in a.infos()}
-    del a  # dies: nobody stops its services (they run in their own process groups)
+    heard = {"recorder": threading.Event(), "controller": threading.Event()}
+
+    def publish(payload: bytes) -> None:
+        event = proto.decode_event(payload)
+        events.append(event)
+        if event.kind == "preparing":
+            heard[event.service].set()
+
     lines: list[str] = []
-    b = Supervisor("rig", tmp_path, lambda p: events.append(proto.decode_event(p)), python=str(child), say=lines.append)
+    b = Supervisor("rig", tmp_path, publish, python=str(child), say=lines.append)
     try:
         adopted = b.adopt()
         b.announce(adopted)
         assert sorted(m.service for m in adopted) == ["controller", "recorder"], lines
-        assert sorted((e.kind, e.service, e.pid) for e in events) == [
+        assert sorted((e.kind, e.service, e.pid) for e in events if e.kind == "adopted") == [
             ("adopted", "controller", pids["controller"]), ("adopted", "recorder", pids["recorder"])]
+        assert all(h.wait(30) for h in heard.values()), events  # their stderr reaches the new agent
         status = {p.service: p for p in proto.decode_reply(b.handle(proto.encode(proto.StatusRequest()))).processes}
         assert {s: (p.state, p.pid, p.adopted) for s, p in status.items()} == {
             s: ("running", pid, True) for s, pid in pids.items()}

@@ -8,13 +8,24 @@ It publishes every start, exit, restart and stop on ``hil/@agent/<host>/events``
 Each service runs as ``python -m services.<module>`` in its own process group, its output in
 ``<log-dir>/<session>-<service>.log``. Restart policy per service (hil.launch.policy): "never"
 or "on-failure" within a budget; the plant adapter and the platform generators (the crane's and, ship
-to ship, the target's) are never restarted automatically, whatever the request says. SIGTERM stops every child, then the agent.
+to ship, the target's) are never restarted automatically, whatever the request says. SIGTERM stops every
+service (adopted ones too), then the agent.
 
 A service started with real-time scheduling (``--rt-priority``) needs this host's real-time lease
 (hil.session.rt_lease), as `hil run --rt-priority` does: the agent takes it for the session at its first
 such start, shares it with that session's other services, and drops it when none of them runs any more.
 A start for another session while it is held is refused at once, naming the holder (a request has no
 time to wait in).
+
+Services run in process groups of their own and outlive their agent. What the agent runs is kept in
+``<state-dir>/agent-<host>.state.json`` (default: the log dir; hil.launch.agent_state), rewritten atomically at
+every start, exit and stop. An agent started after one that died adopts each service still running whose pid,
+start time and command line match (never a reused pid), says which are gone, and publishes an "adopted" event
+per adopted service. An adopted process is not its child: it is watched by polling, its exit code is unknown
+(None; its "exited" event says so), and it is never restarted automatically, whatever its policy. Its stderr
+pipe is opened again through /proc, so its lines reach its log again; what it wrote while no agent read it is
+lost (the write failed with EPIPE). A real-time service's session takes the lease back on adoption (the dead
+agent's flock went with it); if another session holds it by then, the agent says so and adopts it anyway.
 """
 from __future__ import annotations
 
@@ -200,15 +211,19 @@ class Supervisor:
         threading.Thread(target=self._watch, args=(m, m.process), daemon=True,
                          name=f"watch-{m.session}-{m.service}").start()
 
-    def _watch(self, m: Managed, process: subprocess.Popen) -> None:
-        with open(m.log_path, "a", buffering=1) as log:
-            for line in process.stderr:
+    def _copy_stderr(self, m: Managed, stderr) -> None:
+        """The service's stderr into its log, until its end: heartbeats forwarded, the other lines kept in the tail."""
+        with open(m.log_path, "a", buffering=1) as log, stderr:
+            for line in stderr:
                 log.write(line)
                 beat = heartbeat_of(line)
                 if beat is not None:  # forwarded, so the runner's readiness wait sees work, not a stall
                     self._event(m, "preparing", detail=beat[1])
                     continue
                 m.stderr_tail.append(line.rstrip("\n"))
+
+    def _watch(self, m: Managed, process: subprocess.Popen) -> None:
+        self._copy_stderr(m, process.stderr)
         code = process.wait()
         with self.lock:
             if m.process is not process:
@@ -228,6 +243,9 @@ class Supervisor:
 
     def _watch_adopted(self, m: Managed) -> None:
         """An adopted process ends unseen by wait(): looked at every ADOPTED_POLL_S; its code stays unknown."""
+        stderr = _reopen_stderr(m.pid)
+        if stderr is not None:
+            self._copy_stderr(m, stderr)
         while m.running():
             time.sleep(ADOPTED_POLL_S)
         with self.lock:
@@ -327,6 +345,20 @@ class Supervisor:
             self.publish(proto.encode(event))
         except Exception as exc:  # telemetry: an event that cannot go out never stops supervision
             print(f"hil agent {self.host}: event not published: {exc}", file=sys.stderr)
+
+
+def _reopen_stderr(pid: int):
+    """An adopted process's stderr pipe, opened again through /proc (a pipe opens there like a FIFO), so its
+    lines reach its log again; None when it is no pipe or cannot be opened (what it wrote with no reader is lost)."""
+    path = f"/proc/{pid}/fd/2"
+    try:
+        if not os.readlink(path).startswith("pipe:"):
+            return None
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # never blocks waiting for a writer
+    except OSError:
+        return None
+    os.set_blocking(fd, True)
+    return open(fd, "r", errors="replace")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
