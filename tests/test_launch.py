@@ -344,8 +344,8 @@ def test_every_service_hil_up_can_place_has_a_role_in_the_secure_profile():
 def test_a_restarted_agent_adopts_the_services_its_predecessor_left_running(tmp_path):
     """Agent A (a process of its own) starts two services and is killed -9; agent B, with the same state
     directory, adopts both (each one announced), reads their stderr again, reports them running, and stops
-    them: the processes are gone. A recorded pid whose start time differs (a reused pid) is not adopted, and a
-    garbage state file gives one line and adopts nothing."""
+    them: the processes are gone. A recorded pid whose start time differs (a reused pid) is not adopted; a state
+    file whose agent still runs, or a garbage one, gives one line and adopts nothing."""
     import json
     import subprocess
     import sys
@@ -411,6 +411,11 @@ def test_a_restarted_agent_adopts_the_services_its_predecessor_left_running(tmp_
         d = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append)
         assert d.adopt() == [] and d.infos() == ()
         assert lines == [f"hil agent rig: recorder of session lab (pid {pid}) is gone"], lines
+        state["agent"] = {"pid": pid, "create_time_s": psutil.Process(pid).create_time()}  # a writer that still runs
+        path.write_text(json.dumps(state))
+        lines.clear()
+        assert Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append).adopt() == []
+        assert len(lines) == 1 and f"still runs (pid {pid})" in lines[0], lines
         path.write_text("{not json")
         lines.clear()
         assert Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append).adopt() == []

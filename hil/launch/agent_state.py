@@ -6,8 +6,9 @@ reuses: its start time (psutil's create_time, s since the epoch) and its command
 adopts a record's process only if all three still match (`find_process`); a record whose process is
 gone, or whose pid now belongs to another process, is reported gone.
 
-    write_state(path, host, records)         # atomically
-    records = read_state(path, host)         # StateError: a one-line reason (garbage, another host's)
+    write_state(path, host, records)         # atomically, naming the agent that wrote it
+    records = read_state(path, host)         # StateError: a one-line reason (garbage, another host's, or
+                                             # written by an agent that still runs)
     process = find_process(record)           # psutil.Process, or None: gone or a reused pid
 """
 from __future__ import annotations
@@ -53,6 +54,7 @@ def write_state(path: Path, host: str, records: list[ServiceRecord]) -> None:
     """The file holds `records`, whole: a reader (or a crash) never sees half of it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     body = {"version": STATE_VERSION, "host": host,
+            "agent": {"pid": os.getpid(), "create_time_s": psutil.Process().create_time()},
             "services": [{**asdict(r), "cmdline": list(r.cmdline), "flags": list(r.flags)} for r in records]}
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(body, indent=1))
@@ -75,6 +77,15 @@ def read_state(path: Path, host: str) -> list[ServiceRecord]:
         raise StateError(f"{path}: not an agent state file of version {STATE_VERSION}")
     if data.get("host") != host:
         raise StateError(f"{path}: written by the agent of host {data.get('host')!r}, not {host!r}")
+    writer = data.get("agent")
+    if not isinstance(writer, dict):
+        raise StateError(f"{path}: 'agent' must name the agent that wrote it")
+    try:
+        writer_pid, writer_start_s = _int(writer["pid"]), float(writer["create_time_s"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise StateError(f"{path}: 'agent': {type(exc).__name__}: {exc}") from None
+    if writer_pid != os.getpid() and _same_process(writer_pid, writer_start_s):
+        raise StateError(f"{path}: the agent that wrote it still runs (pid {writer_pid}): one agent per host")
     services = data.get("services")
     if not isinstance(services, list):
         raise StateError(f"{path}: 'services' must be a list")
@@ -113,6 +124,13 @@ def identity(pid: int, settle_s: float = 1.0) -> tuple[float, tuple[str, ...]]:
         time.sleep(0.005)
         cmdline = process.cmdline()
     return process.create_time(), tuple(cmdline)
+
+
+def _same_process(pid: int, create_time_s: float) -> bool:
+    try:
+        return abs(psutil.Process(pid).create_time() - create_time_s) < CREATE_TIME_TOLERANCE_S
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return False
 
 
 def find_process(record: ServiceRecord) -> psutil.Process | None:
