@@ -277,7 +277,7 @@ class Supervisor:
                 if m.real_time and r.session not in self.leases:
                     try:  # its holder, the previous agent, is dead: the kernel dropped its flock
                         self.leases[r.session] = RealTimeLease(r.session).acquire()
-                    except HostBusy as exc:
+                    except (HostBusy, OSError) as exc:  # taken by another session meanwhile, or no lease file
                         m.adoption_note = f"real-time lease not taken back: {exc}"
                         self.say(f"hil agent {self.host}: {r.service} of session {r.session}: {m.adoption_note}")
                 self.procs[(r.session, r.service)] = m
