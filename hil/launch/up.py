@@ -9,7 +9,9 @@ runner's (hil.session.run.check_session_clocks). Then it asks the agents to star
 the services level by level (hil.launch.policy.start_levels), waiting for each level's
 readiness tokens, and runs the session with the same pieces as `hil run` (hil.session.run:
 arm, session clock, done tick, recorder check). When it ends, or fails, it asks the agents to
-stop the services: the recorder last.
+stop the services: the recorder last. A host whose agent went away gets AGENT_BACK_WAIT_S to have one
+back first: a restarted agent adopts its predecessor's services ("<service> adopted") and stops them, their
+exit codes unknown; an adopted recorder's file is read when it is complete.
 
 During a run a service whose link drops loses its readiness token and gets it back by itself
 when the link returns ("<service> ready again"); the plant adapter stays SAFE until an
