@@ -339,3 +339,86 @@ def test_every_service_hil_up_can_place_has_a_role_in_the_secure_profile():
         assert f'"hil/*/{service}/**"' in router and f'"hil/*/@live/{service}"' in router, service
         assert f'{{ id: "{service}", rules: ["{service}-own"' in router, service
         assert service in roles.split('"')[1].split(), (service, roles)
+
+
+def test_a_restarted_agent_adopts_the_services_its_predecessor_left_running(tmp_path):
+    """Agent A (a process of its own) starts two services and is killed -9; agent B, with the same state
+    directory, adopts both (each one announced), reads their stderr again, reports them running, and stops
+    them: the processes are gone. A recorded pid whose start time differs (a reused pid) is not adopted; a state
+    file whose agent still runs, or a garbage one, gives one line and adopts nothing."""
+    import json
+    import subprocess
+    import sys
+    import threading
+
+    import psutil
+
+    from hil.launch.agent import Supervisor
+    from hil.launch.agent_state import state_path
+
+    child = tmp_path / "python"  # stands in for the interpreter: says it is alive on stderr until it is signalled
+    child.write_text("#!/bin/sh\ntrap '' PIPE\nwhile :; do echo \"preparing $2: alive\" >&2; sleep 0.2; done\n")
+    child.chmod(0o755)
+    agent_a = (f"import json, os, signal; from pathlib import Path; from hil.launch import protocol as proto\n"
+               f"from hil.launch.agent import Supervisor; from hil.launch.policy import RestartPolicy\n"
+               f"a = Supervisor('rig', Path({str(tmp_path)!r}), lambda p: None, python={str(child)!r})\n"
+               f"assert a.start(proto.StartRequest('lab', 'recorder', ('--out', 'x.mcap'))).ok\n"
+               f"assert a.start(proto.StartRequest('lab', 'controller', (), RestartPolicy('on-failure', 2))).ok\n"
+               f"print(json.dumps({{p.service: p.pid for p in a.infos()}}), flush=True)\n"
+               f"os.kill(os.getpid(), signal.SIGKILL)\n")
+    done = subprocess.run([sys.executable, "-c", agent_a], capture_output=True, text=True, timeout=60)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    pids = json.loads(done.stdout)
+    events: list[proto.ProcessEvent] = []
+    heard = {"recorder": threading.Event(), "controller": threading.Event()}
+
+    def publish(payload: bytes) -> None:
+        event = proto.decode_event(payload)
+        events.append(event)
+        if event.kind == "preparing":
+            heard[event.service].set()
+
+    lines: list[str] = []
+    b = Supervisor("rig", tmp_path, publish, python=str(child), say=lines.append)
+    try:
+        adopted = b.adopt()
+        b.announce(adopted)
+        assert sorted(m.service for m in adopted) == ["controller", "recorder"], lines
+        assert sorted((e.kind, e.service, e.pid) for e in events if e.kind == "adopted") == [
+            ("adopted", "controller", pids["controller"]), ("adopted", "recorder", pids["recorder"])]
+        assert all(h.wait(30) for h in heard.values()), events  # their stderr reaches the new agent
+        status = {p.service: p for p in proto.decode_reply(b.handle(proto.encode(proto.StatusRequest()))).processes}
+        assert {s: (p.state, p.pid, p.adopted) for s, p in status.items()} == {
+            s: ("running", pid, True) for s, pid in pids.items()}
+        assert status["controller"].restart_policy == "on-failure" and status["recorder"].exit_code is None
+        reply = b.stop(proto.StopRequest("lab", None, 5.0))
+        assert {(p.service, p.state, p.exit_code) for p in reply.processes} == {
+            ("recorder", "exited", None), ("controller", "exited", None)}  # stopped; their codes are unknown
+        assert not any(psutil.pid_exists(pid) and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+                       for pid in pids.values())
+    finally:
+        b.stop_everything(timeout_s=5.0)
+
+    c = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lambda _line: None)
+    try:
+        assert c.start(proto.StartRequest("lab", "recorder", ())).ok
+        pid = c.infos()[0].pid
+        path = state_path(tmp_path, "rig")
+        state = json.loads(path.read_text())
+        state["services"][0]["create_time_s"] -= 5.0  # the pid is another process's now
+        path.write_text(json.dumps(state))
+        lines.clear()
+        d = Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append)
+        assert d.adopt() == [] and d.infos() == ()
+        assert lines == [f"hil agent rig: recorder of session lab (pid {pid}) is gone"], lines
+        state["agent"] = {"pid": pid, "create_time_s": psutil.Process(pid).create_time()}  # a writer that still runs
+        path.write_text(json.dumps(state))
+        lines.clear()
+        assert Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append).adopt() == []
+        assert len(lines) == 1 and f"still runs (pid {pid})" in lines[0], lines
+        path.write_text("{not json")
+        lines.clear()
+        assert Supervisor("rig", tmp_path, lambda p: None, python=str(child), say=lines.append).adopt() == []
+        assert len(lines) == 1 and "not JSON" in lines[0] and lines[0].endswith("adopting nothing"), lines
+    finally:
+        c.stop_everything(timeout_s=5.0)
