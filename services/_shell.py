@@ -46,8 +46,32 @@ HEALTH_PERIOD_S = 0.5
 STOP_LIMIT_S = 5.0  # a loop service still running this long after SIGTERM exits (the runner waits 10 s)
 REFUSAL_EVENT_EVERY_S = 1.0  # invalid_input events per stream at most this often (each refusal is counted)
 REAL_TIME_SWITCH_INTERVAL_S = 0.0002
+STACKS_SIGNAL = signal.SIGUSR1  # dumps every thread's stack to stderr (faulthandler), whatever the process does
 
 log = logging.getLogger("services")
+
+
+def hear_stop_signals(on_stop) -> None:
+    """Call on_stop (from a thread of its own) when SIGTERM or SIGINT arrives.
+
+    A Python signal handler runs only when the main thread next executes Python code; a main thread
+    blocked inside a native call (a Zenoh put under congestion control, say) would hold the stop off
+    until the runner's SIGKILL. The interpreter's C handler writes each signal's number to a wakeup
+    fd at once, whatever the main thread does, so this reader hears it at once."""
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    stops = {signal.SIGTERM, signal.SIGINT}
+
+    def listen() -> None:
+        while True:
+            got = os.read(read_fd, 64)
+            if not got:
+                return
+            if stops.intersection(got):
+                on_stop()
+
+    threading.Thread(target=listen, name="stop-signal", daemon=True).start()
 
 
 def ready_prefix(session: str) -> str:
@@ -166,6 +190,8 @@ class Service:
         self._health_lock = threading.Lock()
         self._event_seq = 0
         self._exited = threading.Event()  # main_of is about to _exit (the stop limit stands down)
+        self._stop_signal_lock = threading.Lock()
+        self._stop_signal_heard = False  # shutdown() ran (it may be heard from two threads)
         self._refused: dict[str, int] = {}  # stream -> inputs refused (Service.refuse)
         self._throttle = EventThrottle()  # invalid_input events: one per second of session time
         self._refused_said: dict[str, float] = {}  # stream -> monotonic s of its last invalid_input event
@@ -184,13 +210,22 @@ class Service:
         self._health_pub = self.node.publisher(self.node.key("health"))
         for signum in (signal.SIGTERM, signal.SIGINT):
             signal.signal(signum, lambda *_: self.shutdown())
+        hear_stop_signals(self.shutdown)
+        # The runner's last look before a SIGKILL (hil.session.processes): every thread's stack, on stderr.
+        faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
 
     def shutdown(self) -> None:
         """SIGTERM: stop the loop, and wake any wait on a mailbox. Never blocks the main thread: a lockstep
         join runs its callback under its lock, and a callback's BLOCK put to a peer that is leaving too can
-        hold that lock for seconds (seen once in 5 suites, mesh layout: the platform killed after 10 s)."""
-        if self.stop.is_set():
-            return
+        hold that lock for seconds (seen once in 5 suites, mesh layout: the platform killed after 10 s).
+
+        Heard twice for one signal (hear_stop_signals, then the Python handler): the first one acts. The
+        stop limit starts on the signal even when the loop had already stopped by itself: a close that
+        hangs after it is still bounded."""
+        with self._stop_signal_lock:
+            if self._stop_signal_heard:
+                return
+            self._stop_signal_heard = True
         self.stop.set()
         threading.Thread(target=self._interrupt_mailboxes, name="shutdown", daemon=True).start()
         if self.name != "recorder":  # the recorder's file closes in its own time; the others must go

@@ -70,10 +70,13 @@ class Child:
     stopping: bool = False
     inbox: queue.SimpleQueue | None = None  # gets ("preparing", (name, what)) per heartbeat line (hil.session.heartbeat)
     progress_at: float = field(default_factory=time.monotonic)  # its start or its last heartbeat
+    stacks: list[str] | None = None  # while not None, every stderr line goes here too (dump_stacks)
 
     def pump(self) -> None:
         for line in self.process.stderr:
             line = line.rstrip("\n")
+            if self.stacks is not None:
+                self.stacks.append(line)
             beat = heartbeat_of(line)
             if beat is not None:
                 self.progress_at = time.monotonic()
@@ -226,6 +229,29 @@ def peer_args(loop_link: str, name: str, endpoints: dict[str, str], started: lis
     return []
 
 
+STACKS_SIGNAL = signal.SIGUSR1  # a service dumps every thread's stack on it (services._shell)
+STACKS_WAIT_S = 1.0
+
+
+def dump_stacks(c: Child) -> list[str]:
+    """Where a service that outlived its stop is stuck: its threads' stacks (faulthandler prints them
+    from its signal handler, whatever its main thread is doing), as far as they came in STACKS_WAIT_S."""
+    c.stacks = []
+    try:
+        os.kill(c.process.pid, STACKS_SIGNAL)
+    except ProcessLookupError:
+        return []
+    deadline = time.monotonic() + STACKS_WAIT_S
+    seen = -1
+    while time.monotonic() < deadline:  # until the dump stops growing (the pump thread fills it)
+        time.sleep(0.1)
+        if len(c.stacks) == seen and seen > 0:
+            break
+        seen = len(c.stacks)
+    stacks, c.stacks = c.stacks, None
+    return [line for line in stacks if line.strip()]
+
+
 def stop_all(children: dict[str, Child], say, order: list[str] | None = None) -> dict[str, int | None]:
     """Stop the services in `order` (default STOP_ORDER), all but the last in parallel, then the last (the
     recorder) once they are gone, so that their last events (service_stopped) are in its file."""
@@ -253,9 +279,12 @@ def _stop_together(children: dict[str, Child], order: list[str], say) -> dict[st
         try:
             codes[name] = c.process.wait(STOP_TIMEOUT_S)
         except subprocess.TimeoutExpired:
+            stacks = dump_stacks(c)
             c.process.kill()
             codes[name] = c.process.wait()
-            say(f"{name} killed after {STOP_TIMEOUT_S} s")
+            say(f"{name} killed after {STOP_TIMEOUT_S} s" + ("; its threads then:" if stacks else ""))
+            for line in stacks:
+                say(f"  {line}")
         stuck = [line for line in list(c.stderr_tail) if line.startswith(f"{name}: not stopped ")]
         if stuck:  # it left by its own stop limit (services._shell.STOP_LIMIT_S): said, not hidden
             say(stuck[0])

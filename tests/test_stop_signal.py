@@ -1,0 +1,66 @@
+"""A service hears its stop signal even while its main thread is stuck in native code, and the runner
+reports where a service that outlives its stop is stuck.
+
+The main thread is held in pthread_mutex_lock on a mutex it already holds: a native wait that, unlike a
+sleep or a read, is not broken by a signal, so Python's own handler would run only after it (never). That is
+what a Zenoh put blocked under congestion control looks like from Python.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import threading
+from collections import deque
+
+from hil.session.processes import Child, dump_stacks
+
+STUCK_MAIN = textwrap.dedent("""
+    import ctypes, os, signal, sys, threading
+    from services._shell import hear_stop_signals
+    if sys.argv[1] == "heard":
+        hear_stop_signals(lambda: (print("stop heard", flush=True), os._exit(0)))
+    import faulthandler
+    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
+    libc = ctypes.CDLL(None)
+    mutex = ctypes.create_string_buffer(64)  # zeroed: a default (non-recursive) pthread mutex
+    libc.pthread_mutex_lock(mutex)
+    signal.signal(signal.SIGTERM, lambda *_: os._exit(3))  # the Python handler: never reached here
+    print("ready", flush=True)
+    libc.pthread_mutex_lock(mutex)  # held already: waits for ever, signals or not
+""")
+WAIT_S = 30.0  # a generous bound for a loaded host; a pass takes well under a second
+
+
+def _stuck(mode: str) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, "-c", STUCK_MAIN, mode], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    return p
+
+
+def test_sigterm_is_heard_while_the_main_thread_is_stuck_in_native_code():
+    p = _stuck("heard")
+    p.terminate()
+    try:
+        assert p.wait(WAIT_S) == 0
+    finally:
+        p.kill()
+    assert p.stdout.read().strip() == "stop heard"
+
+
+def test_without_the_listener_the_same_process_does_not_stop_and_its_stacks_show_where():
+    p = _stuck("python-handler-only")
+    child = Child("plant", p, deque(maxlen=30))
+    threading.Thread(target=child.pump, daemon=True).start()
+    p.terminate()
+    try:
+        p.wait(1.0)
+        raise AssertionError("the process stopped: the test no longer shows a stuck main thread")
+    except subprocess.TimeoutExpired:
+        pass
+    stacks = dump_stacks(child)
+    p.kill()
+    p.wait()
+    text = "\n".join(stacks)
+    assert "most recent call first" in text and "<string>" in text, text
