@@ -72,14 +72,15 @@ class ControllerDesign:
         return self.paper_gain if self.params.swing_damping == "paper" else self.lqr4_gain
 
 
-def design(params: ControllerParams) -> ControllerDesign:
+def design(params: ControllerParams, lqr_gain=swing.lqr_gain) -> ControllerDesign:
+    """lqr_gain(a, b, q_diag, r): the Riccati solution's K (a caller may give one that remembers it)."""
     a2, b2 = swing.pendulum_state_space(params.model.payload)
     a4, b4 = swing.offset_pendulum_state_space(params.model.payload)
     return ControllerDesign(
         params=params,
         w_inv=redundancy.inverse_weights(params.velocity_lower, params.velocity_upper),
-        paper_gain=swing.lqr_gain(a2, b2, params.paper_lqr_q, params.paper_lqr_r),
-        lqr4_gain=swing.lqr_gain(a4, b4, params.lqr4_q, params.lqr4_r),
+        paper_gain=lqr_gain(a2, b2, params.paper_lqr_q, params.paper_lqr_r),
+        lqr4_gain=lqr_gain(a4, b4, params.lqr4_q, params.lqr4_r),
     )
 
 

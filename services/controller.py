@@ -37,6 +37,7 @@ from hil.messages.heave_hil_pb2 import (
     Tick,
 )
 from hil.scenario import events
+from hil.scenario.build import controller_design
 from hil.session.lockstep import (
     PHASE_START,
     TICK_STREAM,
@@ -62,7 +63,7 @@ class Controller:
     def __init__(self, svc: Service):
         self.svc = svc
         s = svc.setup
-        self.design = cc.design(s.controller)
+        self.design = controller_design(s)
         self.state = cc.set_move(cc.initial_state(s.move.start_m), s.move)
         self.swing = s.scenario.controller.swing_damping
         self.cmd_pub = svc.publisher_with_faults(

@@ -1,5 +1,7 @@
 """`hil prepare` (`python -m hil.cli.prepare`, run by `./dev` before every run, test and benchmark): compile ahead.
 
+Also solves the shipped scenarios' LQR gains into this machine's cache (hil.scenario.gain_cache).
+
 numba compiles a kernel on its first call and caches it (NUMBA_CACHE_DIR); on a cold cache that is
 ~20-40 s of CPU on a 2-core machine, more on a busy one. Built here once, one after another, no
 readiness wait of a session depends on compile time (a few seconds when the cache is warm).
@@ -34,11 +36,24 @@ def prepare(scenario: str = "paper-c", say=print) -> dict[str, float]:
 
     loaded = load_scenario(scenario, ["duration_s=0.05"])
     setup = build(loaded)
+    timed("the controller's gains", design_shipped)  # python-control's LQR solutions, into gain_cache
     timed("the plant's kernels", lambda: warm_plant(setup))  # the services' plant, the rig emulator's
     timed("the leg feedback's solver", lambda: warm_leg_feedback(setup))  # a tilting deck's, in the controller
     timed("the compiled sim loop", lambda: simulate(loaded, None))  # hil sim
     timed("the MAVLink dialect", dialect.module)
     return took
+
+
+def design_shipped() -> None:
+    """Every shipped scenario's controller design, so that no service imports python-control to solve one."""
+    from crane_controller import design
+    from hil.scenario import gain_cache
+    from hil.scenario.build import controller_params, rigs
+    from hil.scenario.schema import load_scenario, shipped_scenarios
+
+    for name in shipped_scenarios():  # the controller's parameters only: no session built (envelope checks)
+        loaded = load_scenario(name)
+        design(controller_params(loaded.scenario, rigs(loaded)[0]), lqr_gain=gain_cache.lqr_gain)
 
 
 def main(argv: list[str] | None = None) -> int:

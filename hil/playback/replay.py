@@ -205,7 +205,7 @@ class ControllerReplay:
 def setup_of_recording(config: dict, overrides: Sequence[str], source: str):
     """The SessionSetup of a recording's resolved scenario, with ``--set`` overrides applied."""
     from hil.config import apply_overrides, load_typed
-    from hil.scenario.build import build
+    from hil.scenario.build import build, controller_design
     from hil.scenario.schema import LoadedScenario, Scenario
 
     data = dict(config["scenario"])
@@ -262,7 +262,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
     sensing = target_sensing(setup)  # the relative-position sensor the controller read the target through, if any
     scenario_setpoints = setpoint_ticks(setup.loaded, dt)  # tick -> a scenario's timed setpoint event
 
-    design = cc.design(setup.controller)
+    design = controller_design(setup)
     state = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)
     last_arm = ""
     worst = [(0.0, math.nan, -1) for _ in VALVES]

@@ -32,6 +32,7 @@ from hil.plant.model import PlantParams
 from hil.plant.mru import MruParams
 from hil.plant.params import REFERENCE_RIG_FILE, Rig, load_rig
 from hil.plant.relative_sensor import RelativeSensorParams
+from hil.scenario import gain_cache
 from hil.plant.sensor_timing import SensorTimingError
 from hil.scenario.events import compose_motion, spec_name
 from hil.scenario.profile_files import load_mcap_record
@@ -309,4 +310,5 @@ def predictor_design(loaded: LoadedScenario, rig: Rig) -> prediction.PredictorDe
 
 
 def controller_design(setup: SessionSetup):
-    return design(setup.controller)
+    """The controller's design for `setup`, its LQR gains from this machine's cache (gain_cache)."""
+    return design(setup.controller, lqr_gain=gain_cache.lqr_gain)

@@ -284,12 +284,15 @@ def open_runner_node(session: str, endpoints: ZenohEndpoints, mode: str, inbox, 
         except codec.BadInput as exc:  # another stream's message, or bytes of none: never the session's end
             inbox.put(("refused", f"lockstep/tick: {exc}"))  # said once, counted (drive_run)
 
+    said_t = [None]  # the session time of the last progress line: a plant that stands still says it once
+
     def on_health(r) -> None:
         try:
             h = codec.message_in(r.payload, "plant/health", Health)
         except codec.BadInput:  # progress lines are a courtesy: a bad one is just not shown
             return
-        if h.service == "plant":
+        if h.service == "plant" and h.header.t != said_t[0]:
+            said_t[0] = h.header.t
             say(f"progress t={h.header.t:.3f}")
 
     node.subscribe(keys.events_key(session), on_event)

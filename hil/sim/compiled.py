@@ -34,7 +34,7 @@ from hil.plant import model as plant_model
 from hil.plant.mru import NAN_READING, deck_from_reading
 from hil.plant.sensors import Measurement, readings
 from hil.review.series import SessionSeries
-from hil.scenario.build import SessionSetup
+from hil.scenario.build import SessionSetup, controller_design
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
 from hil.sim import compiled_controller
 from hil.sim.loop import (
@@ -275,7 +275,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress=None) -> tuple[S
         return None
     dt_c = setup.control_dt_s
     n = int(round(setup.scenario.duration_s / dt_c))
-    design = compiled_controller.mirror(cc.design(setup.controller))
+    design = compiled_controller.mirror(controller_design(setup))
     ctrl = compiled_controller.compiled_state(cc.set_move(cc.initial_state(setup.move.start_m), setup.move))
     params = setup.plant_packed
     x = plant_model.initial_state(params, setup.initial_q).x.copy()

@@ -26,7 +26,7 @@ from hil.plant.faults import SensorFaults, sensor_fault_events
 from hil.plant.model import LEVEL, DeckMotion, PlantInputs, PlantTruth
 from hil.plant.mru import DeckTruth, deck_from_reading
 from hil.plant.sensors import Measurement, SensorNoise, sense
-from hil.scenario.build import SessionSetup
+from hil.scenario.build import SessionSetup, controller_design
 from hil.scenario.events import apply_setpoint, process_only_events, setpoint_ticks
 from hil.sim.leg_feedback import pose_from_leg_lengths
 from hil.sim.target import target_sample, target_sensing
@@ -246,7 +246,7 @@ def run(setup: SessionSetup, sink: Sink | None = None, progress: Callable[[float
     params = setup.plant_packed
     dt_c = setup.control_dt_s
     delay_steps = transport_delay_steps(setup)
-    design = cc.design(setup.controller)
+    design = controller_design(setup)
     noise = make_noise(setup)
     state = plant_model.initial_state(params, setup.initial_q)
     ctrl = cc.set_move(cc.initial_state(setup.move.start_m), setup.move)

@@ -5,21 +5,20 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import crane_controller as cc
 from hil.config import to_plain
 from hil.messages.codec import crane_geometry
 from hil.recording.session_file import McapSink
 from hil.review import metrics as metrics_mod
 from hil.review.series import SeriesCollector, load_session
 from hil.review.urdf import CraneTransforms, crane_urdf
-from hil.scenario.build import SessionSetup, build
+from hil.scenario.build import SessionSetup, build, controller_design
 from hil.scenario.schema import LoadedScenario
 from hil.sim import compiled as sim_compiled
 from hil.sim.loop import SimResult, run
 
 
 def resolved_config(setup: SessionSetup) -> dict:
-    design = cc.design(setup.controller)
+    design = controller_design(setup)
     return {
         "scenario": to_plain(setup.scenario),
         "rig_patch": setup.loaded.rig_patch,

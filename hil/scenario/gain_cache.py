@@ -1,0 +1,88 @@
+"""LQR gains solved by python-control once per machine, then read from disk.
+
+Importing python-control costs ~2 s of CPU (it pulls in scipy.signal, scipy.stats and matplotlib), and
+every process that designs the controller (the controller and recorder services, the runner's review,
+`hil sim`) did it for the same two Riccati solutions. The gain is a pure function of (A, B, Q, R) and
+of python-control's version, so it is kept under that key: the floats python-control returned, exactly
+(JSON writes a float's shortest repr, which reads back to the same double), so a design from the cache
+equals one solved here bit for bit.
+
+A file that does not hold the inputs it is named for, or does not parse, is solved again and
+rewritten; a cache that cannot be written costs time, never a result.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from crane_controller import swing
+
+CACHE_ENV = "HIL_CACHE_DIR"  # where the gains are kept (default: ~/.cache/heave-hil)
+KIND = "lqr-gain"
+
+
+def cache_dir() -> Path:
+    configured = os.environ.get(CACHE_ENV)
+    if configured:
+        return Path(configured)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "heave-hil"
+
+
+def _solver_version() -> str:
+    try:
+        return metadata.version("control")
+    except metadata.PackageNotFoundError:  # an unpackaged python-control: never shares a cache entry
+        return "unknown"
+
+
+def _inputs(a: np.ndarray, b: np.ndarray, q_diag: tuple[float, ...], r: float) -> dict:
+    return {"kind": KIND, "solver": f"python-control {_solver_version()}",
+            "a": np.asarray(a, dtype=float).tolist(), "b": np.asarray(b, dtype=float).tolist(),
+            "q_diag": [float(v) for v in q_diag], "r": float(r)}
+
+
+def _path(inputs: dict) -> Path:
+    key = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:32]
+    return cache_dir() / f"{KIND}-{key}.json"
+
+
+def _read(path: Path, inputs: dict, n: int) -> tuple[float, ...] | None:
+    try:
+        entry = json.loads(path.read_text())
+        gain = entry["gain"]
+        if entry.get("inputs") != inputs or len(gain) != n:
+            return None
+        out = tuple(float(v) for v in gain)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return out if all(math.isfinite(v) for v in out) else None
+
+
+def _write(path: Path, inputs: dict, gain: tuple[float, ...]) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump({"inputs": inputs, "gain": list(gain)}, f)
+        os.replace(tmp, path)  # whole or not at all: a concurrent reader never sees half a file
+    except OSError:
+        pass
+
+
+def lqr_gain(a: np.ndarray, b: np.ndarray, q_diag: tuple[float, ...], r: float) -> tuple[float, ...]:
+    """crane_controller.swing.lqr_gain, solved once per machine and set of inputs."""
+    inputs = _inputs(a, b, q_diag, r)
+    path = _path(inputs)
+    n = np.asarray(b).shape[0]
+    gain = _read(path, inputs, n)
+    if gain is None:
+        gain = swing.lqr_gain(a, b, q_diag, r)
+        _write(path, inputs, gain)
+    return gain
