@@ -1,7 +1,8 @@
 """`hil sweep`: grids, the check before anything runs, engines that agree bit for bit, resume, a killed worker.
 
 Sweeps here are tiny (paper-c, 12 s sessions: C metrics start at 10 s; 4-8 cells). The Dask tests start a
-real LocalCluster on loopback; the killed-worker test SIGKILLs one of its worker processes mid-sweep.
+real LocalCluster on loopback, or a `dask scheduler` and `dask worker`s; the killed-worker test SIGKILLs one
+of the worker processes mid-sweep.
 """
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import json
 import os
 import re
 import signal
+import subprocess
+import sys
 from decimal import Decimal
 from pathlib import Path
 
@@ -206,30 +209,51 @@ def test_a_resumed_sweep_must_be_the_same_sweep(serial, tmp_path):
     assert done.returncode == 2 and "holds another sweep" in done.stderr and done.stderr.count("\n") == 1, done
 
 
-@pytest.fixture()
-def cluster():
-    """A real Dask LocalCluster on loopback, two single-threaded worker processes (each with its nanny)."""
-    from distributed import Client, LocalCluster
+DASK = str(Path(sys.executable).with_name("dask"))
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0") as lc:
-        with Client(lc) as client:
-            yield lc, client
+
+@pytest.fixture()
+def cluster(free_port):
+    """A real Dask scheduler and two single-threaded workers (each with its nanny), processes of their own on
+    loopback; yields the scheduler's address and the worker processes' pids. Nothing of Dask runs in this
+    process but the sweep's own client (a second client here, on a loop of its own, once failed a future's
+    result with "bound to a different event loop")."""
+    from distributed import Client
+
+    address = f"tcp://127.0.0.1:{free_port()}"
+    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+                               "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    procs += [subprocess.Popen([DASK, "worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads", "1",
+                                "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+              for _ in range(2)]
+    try:
+        with Client(address, timeout="60s") as client:  # closed before the sweep: only its client talks then
+            client.wait_for_workers(2, timeout=120)
+            pids = list(client.run(os.getpid).values())
+        yield address, pids
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
 
 @pytest.mark.slow
 def test_a_killed_worker_costs_no_cell_and_duplicates_none(serial, tmp_path, cluster):
-    lc, client = cluster
-    pids = client.run(os.getpid)  # worker address -> its process
+    address, pids = cluster
     assert len(pids) == 2
     at_kill = []
 
     def kill_one_worker(row):
         if not at_kill:
             at_kill.append(row["cell"])
-            os.kill(next(iter(pids.values())), signal.SIGKILL)
+            os.kill(pids[0], signal.SIGKILL)
 
-    outcome = run_sweep(spec(seeds=2), tmp_path, cluster=lc.scheduler_address, progress=False, on_row=kill_one_worker)
+    outcome = run_sweep(spec(seeds=2), tmp_path, cluster=address, progress=False, on_row=kill_one_worker)
     assert at_kill and outcome.ran == 4 and outcome.failed == 0
     rows = pq.read_table(tmp_path / "results.parquet").to_pylist()
     assert [r["cell"] for r in rows] == list(range(8))

@@ -205,7 +205,7 @@ class ControllerReplay:
 def setup_of_recording(config: dict, overrides: Sequence[str], source: str):
     """The SessionSetup of a recording's resolved scenario, with ``--set`` overrides applied."""
     from hil.config import apply_overrides, load_typed
-    from hil.scenario.build import build, controller_design
+    from hil.scenario.build import build
     from hil.scenario.schema import LoadedScenario, Scenario
 
     data = dict(config["scenario"])
@@ -225,6 +225,7 @@ def replay_controller(path: Path | str, overrides: Sequence[str] = (),
     from crane_controller.trajectory import MinimumJerkMove
     from hil.messages.codec import measurement_of
     from hil.recording.session_file import METADATA_NAME
+    from hil.scenario.build import controller_design
     from hil.scenario.events import apply_setpoint, setpoint_ticks
     from crane_controller.controller import step_on
     from crane_controller.target_follow import TRACK_START, follow
