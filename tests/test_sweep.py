@@ -221,25 +221,22 @@ def cluster(free_port):
     from distributed import Client
 
     address = f"tcp://127.0.0.1:{free_port()}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
     procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
-                               "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+                               "--no-dashboard"], **quiet)]
     procs += [subprocess.Popen([DASK, "worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads", "1",
-                                "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                "--no-dashboard"], **quiet)
               for _ in range(2)]
     try:
         with Client(address, timeout="60s") as client:  # closed before the sweep: only its client talks then
             client.wait_for_workers(2, timeout=120)
             pids = list(client.run(os.getpid).values())
         yield address, pids
-    finally:
+    finally:  # each its own process group: the nanny's worker process goes with it (a graceful stop takes ~40 s)
         for p in procs:
-            p.terminate()
+            os.killpg(p.pid, signal.SIGKILL)
         for p in procs:
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            p.wait()
 
 
 @pytest.mark.slow
