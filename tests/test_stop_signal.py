@@ -13,7 +13,9 @@ import textwrap
 import threading
 from collections import deque
 
+from hil.session import processes
 from hil.session.processes import Child, dump_stacks
+from services import _shell
 
 STUCK_MAIN = textwrap.dedent("""
     import ctypes, os, signal, sys, threading
@@ -64,3 +66,7 @@ def test_without_the_listener_the_same_process_does_not_stop_and_its_stacks_show
     p.wait()
     text = "\n".join(stacks)
     assert "most recent call first" in text and "<string>" in text, text
+
+
+def test_the_runner_asks_for_stacks_with_the_signal_services_dump_them_on():
+    assert processes.STACKS_SIGNAL == _shell.STACKS_SIGNAL

@@ -71,12 +71,14 @@ class Child:
     inbox: queue.SimpleQueue | None = None  # gets ("preparing", (name, what)) per heartbeat line (hil.session.heartbeat)
     progress_at: float = field(default_factory=time.monotonic)  # its start or its last heartbeat
     stacks: list[str] | None = None  # while not None, every stderr line goes here too (dump_stacks)
+    stacks_grew: threading.Event = field(default_factory=threading.Event)  # set on each line added to stacks
 
     def pump(self) -> None:
         for line in self.process.stderr:
             line = line.rstrip("\n")
             if self.stacks is not None:
                 self.stacks.append(line)
+                self.stacks_grew.set()
             beat = heartbeat_of(line)
             if beat is not None:
                 self.progress_at = time.monotonic()
@@ -230,24 +232,24 @@ def peer_args(loop_link: str, name: str, endpoints: dict[str, str], started: lis
 
 
 STACKS_SIGNAL = signal.SIGUSR1  # a service dumps every thread's stack on it (services._shell)
-STACKS_WAIT_S = 1.0
+STACKS_WAIT_S = 1.0  # for the dump's first line
+STACKS_QUIET_S = 0.2  # and no further line for this long: the dump is whole
+STACKS_LIMIT_S = 3.0  # at most
 
 
 def dump_stacks(c: Child) -> list[str]:
     """Where a service that outlived its stop is stuck: its threads' stacks (faulthandler prints them
-    from its signal handler, whatever its main thread is doing), as far as they came in STACKS_WAIT_S."""
+    from its signal handler, whatever its main thread is doing), as the pump thread reads them."""
+    c.stacks_grew.clear()
     c.stacks = []
     try:
         os.kill(c.process.pid, STACKS_SIGNAL)
     except ProcessLookupError:
         return []
-    deadline = time.monotonic() + STACKS_WAIT_S
-    seen = -1
-    while time.monotonic() < deadline:  # until the dump stops growing (the pump thread fills it)
-        time.sleep(0.1)
-        if len(c.stacks) == seen and seen > 0:
-            break
-        seen = len(c.stacks)
+    wait_s, give_up = STACKS_WAIT_S, time.monotonic() + STACKS_LIMIT_S  # a service that never stops talking
+    while c.stacks_grew.wait(wait_s) and time.monotonic() < give_up:
+        c.stacks_grew.clear()
+        wait_s = STACKS_QUIET_S
     stacks, c.stacks = c.stacks, None
     return [line for line in stacks if line.strip()]
 
