@@ -82,6 +82,16 @@ def test_a_cache_that_cannot_be_written_costs_time_not_the_result(tmp_path, monk
     assert gain_cache.lqr_gain(A, B, Q, R) == swing.lqr_gain(A, B, Q, R)
 
 
+def test_without_a_home_directory_nothing_is_written_and_the_gain_is_exact(tmp_path, monkeypatch):
+    monkeypatch.delenv(gain_cache.CACHE_ENV, raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    monkeypatch.setattr(gain_cache.Path, "expanduser", lambda self: self)  # "~" stays "~", as with no home
+    monkeypatch.chdir(tmp_path)
+    assert gain_cache.cache_dir() is None
+    assert gain_cache.lqr_gain(A, B, Q, R) == swing.lqr_gain(A, B, Q, R)
+    assert list(tmp_path.iterdir()) == []  # no "~" folder in the working directory
+
+
 def test_with_a_warm_cache_a_process_designs_the_controller_without_python_control(cache):
     setup = build(load_scenario("paper-c"))
     design = controller_design(setup)  # warms the cache

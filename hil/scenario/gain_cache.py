@@ -28,11 +28,13 @@ CACHE_ENV = "HIL_CACHE_DIR"  # where the gains are kept (default: ~/.cache/heave
 KIND = "lqr-gain"
 
 
-def cache_dir() -> Path:
+def cache_dir() -> Path | None:
+    """Where gains are kept; None where there is no such place (no home directory): then solved each time."""
     configured = os.environ.get(CACHE_ENV)
     if configured:
         return Path(configured)
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "heave-hil"
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path("~").expanduser() / ".cache")
+    return base / "heave-hil" if base.is_absolute() else None  # "~" unexpanded: never a folder in the cwd
 
 
 def _solver_version() -> str:
@@ -48,12 +50,17 @@ def _inputs(a: np.ndarray, b: np.ndarray, q_diag: tuple[float, ...], r: float) -
             "q_diag": [float(v) for v in q_diag], "r": float(r)}
 
 
-def _path(inputs: dict) -> Path:
+def _path(inputs: dict) -> Path | None:
+    folder = cache_dir()
+    if folder is None:
+        return None
     key = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:32]
-    return cache_dir() / f"{KIND}-{key}.json"
+    return folder / f"{KIND}-{key}.json"
 
 
-def _read(path: Path, inputs: dict, n: int) -> tuple[float, ...] | None:
+def _read(path: Path | None, inputs: dict, n: int) -> tuple[float, ...] | None:
+    if path is None:
+        return None
     try:
         entry = json.loads(path.read_text())
         gain = entry["gain"]
@@ -65,7 +72,9 @@ def _read(path: Path, inputs: dict, n: int) -> tuple[float, ...] | None:
     return out if all(math.isfinite(v) for v in out) else None
 
 
-def _write(path: Path, inputs: dict, gain: tuple[float, ...]) -> None:
+def _write(path: Path | None, inputs: dict, gain: tuple[float, ...]) -> None:
+    if path is None:
+        return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
