@@ -55,12 +55,17 @@ def hear_stop_signals(on_stop) -> None:
     """Call on_stop (from a thread of its own) when SIGTERM or SIGINT arrives.
 
     A Python signal handler runs only when the main thread next executes Python code; a main thread
-    blocked inside a native call (a Zenoh put under congestion control, say) would hold the stop off
-    until the runner's SIGKILL. The interpreter's C handler writes each signal's number to a wakeup
-    fd at once, whatever the main thread does, so this reader hears it at once."""
+    blocked inside a native call that released the GIL (a Zenoh put under congestion control, say), or
+    waiting without a timeout when the kernel gave the signal to another thread, would hold the stop off
+    until the runner's SIGKILL. The interpreter's C handler writes each signal's number to a wakeup fd at
+    once, in whichever thread it runs, so this reader hears it as soon as it gets the GIL. A service
+    uses no asyncio, whose signal handling would take the wakeup fd over (checked: set_wakeup_fd returns
+    the fd it replaces)."""
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
-    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    replaced = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    if replaced != -1:  # someone else listened there: they would no longer hear their signals
+        raise RuntimeError(f"hear_stop_signals: the wakeup fd was taken already (fd {replaced})")
     stops = {signal.SIGTERM, signal.SIGINT}
 
     def listen() -> None:
@@ -211,8 +216,6 @@ class Service:
         for signum in (signal.SIGTERM, signal.SIGINT):
             signal.signal(signum, lambda *_: self.shutdown())
         hear_stop_signals(self.shutdown)
-        # The runner's last look before a SIGKILL (hil.session.processes): every thread's stack, on stderr.
-        faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
 
     def shutdown(self) -> None:
         """SIGTERM: stop the loop, and wake any wait on a mailbox. Never blocks the main thread: a lockstep
@@ -448,6 +451,9 @@ def main_of(name: str, description: str, run, *, module: str | None = None, add_
 
     add_flags(parser): a service's own flags; validate(args): a ValueError naming a bad flag, said in one
     line with exit status 2 before anything opens."""
+    # First: the runner's last look before a SIGKILL (hil.session.processes.dump_stacks), whatever the service
+    # is doing then, building its setup included: every thread's stack, on stderr.
+    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr, format=f"{name}: %(levelname)s %(message)s")
     p = parser(f"services.{module or name}", description)
     if add_flags is not None:

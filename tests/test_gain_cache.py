@@ -75,6 +75,13 @@ def test_a_spoilt_entry_is_solved_again_and_rewritten(cache, spoil):
     assert json.loads(path.read_text())["gain"] == list(solved)
 
 
+def test_another_solver_version_is_another_entry(cache, monkeypatch):
+    gain_cache.lqr_gain(A, B, Q, R)
+    monkeypatch.setattr(gain_cache, "_solver_versions", lambda: "control 0.0 slycot absent scipy 0.0 numpy 0.0")
+    gain_cache.lqr_gain(A, B, Q, R)
+    assert len(_entries(cache)) == 2  # an upgraded solver never reads the old one's floats
+
+
 def test_a_cache_that_cannot_be_written_costs_time_not_the_result(tmp_path, monkeypatch):
     blocked = tmp_path / "a-file"
     blocked.write_text("")  # a file where the cache directory would be
@@ -83,9 +90,14 @@ def test_a_cache_that_cannot_be_written_costs_time_not_the_result(tmp_path, monk
 
 
 def test_without_a_home_directory_nothing_is_written_and_the_gain_is_exact(tmp_path, monkeypatch):
-    monkeypatch.delenv(gain_cache.CACHE_ENV, raising=False)
-    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
-    monkeypatch.setattr(gain_cache.Path, "expanduser", lambda self: self)  # "~" stays "~", as with no home
+    import pwd
+
+    def no_such_user(_uid):
+        raise KeyError("no passwd entry")
+
+    for name in (gain_cache.CACHE_ENV, "XDG_CACHE_HOME", "HOME"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(pwd, "getpwuid", no_such_user)  # a container's arbitrary uid: no home to be found
     monkeypatch.chdir(tmp_path)
     assert gain_cache.cache_dir() is None
     assert gain_cache.lqr_gain(A, B, Q, R) == swing.lqr_gain(A, B, Q, R)

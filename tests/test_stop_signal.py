@@ -11,7 +11,9 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from collections import deque
+from pathlib import Path
 
 from hil.session import processes
 from hil.session.processes import Child, dump_stacks
@@ -35,10 +37,21 @@ WAIT_S = 30.0  # a generous bound for a loaded host; a pass takes well under a s
 
 
 def _stuck(mode: str) -> subprocess.Popen:
+    """The process, once its main thread waits in the kernel (a SIGTERM before that would meet Python code)."""
     p = subprocess.Popen([sys.executable, "-c", STUCK_MAIN, mode], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "ready"
+    deadline = time.monotonic() + WAIT_S
+    while not _in_futex_wait(p.pid):
+        assert time.monotonic() < deadline, "the main thread never waited on its mutex"
+        threading.Event().wait(0.01)
     return p
+
+
+def _in_futex_wait(pid: int) -> bool:
+    """The main thread sleeps in the kernel on a futex (its wait channel, else its syscall: 202 on x86-64)."""
+    task = Path(f"/proc/{pid}/task/{pid}")
+    return "futex" in (task / "wchan").read_text() or (task / "syscall").read_text().split(" ")[0] == "202"
 
 
 def test_sigterm_is_heard_while_the_main_thread_is_stuck_in_native_code():
@@ -70,3 +83,22 @@ def test_without_the_listener_the_same_process_does_not_stop_and_its_stacks_show
 
 def test_the_runner_asks_for_stacks_with_the_signal_services_dump_them_on():
     assert processes.STACKS_SIGNAL == _shell.STACKS_SIGNAL
+
+
+def test_a_process_without_a_stack_handler_is_never_sent_the_signal_that_would_kill_it():
+    p = subprocess.Popen([sys.executable, "-c", "import sys; print('ready', flush=True); sys.stdin.read()"],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        assert not processes.catches(p.pid, processes.STACKS_SIGNAL)
+        assert dump_stacks(Child("rig-emulator", p, deque(maxlen=30))) == []
+        assert p.poll() is None  # SIGUSR1's default action would have ended it
+    finally:
+        p.kill()
+        p.wait()
+    stuck = _stuck("python-handler-only")  # faulthandler registered: it catches it
+    try:
+        assert processes.catches(stuck.pid, processes.STACKS_SIGNAL)
+    finally:
+        stuck.kill()
+        stuck.wait()

@@ -213,21 +213,28 @@ DASK = str(Path(sys.executable).with_name("dask"))
 
 
 @pytest.fixture()
-def cluster(free_port):
+def cluster(free_port, tmp_path_factory):
     """A real Dask scheduler and two single-threaded workers (each with its nanny), processes of their own on
     loopback; yields the scheduler's address and the worker processes' pids. Nothing of Dask runs in this
     process but the sweep's own client (a second client here, on a loop of its own, once failed a future's
     result with "bound to a different event loop")."""
     from distributed import Client
 
+    tmp_path = tmp_path_factory.mktemp("dask")  # the processes' logs and scratch space
+
     address = f"tcp://127.0.0.1:{free_port()}"
-    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
-    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
-                               "--no-dashboard"], **quiet)]
-    procs += [subprocess.Popen([DASK, "worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads", "1",
-                                "--no-dashboard"], **quiet)
-              for _ in range(2)]
+    procs: list[subprocess.Popen] = []
+
+    def start(name: str, *argv: str) -> None:  # its log beside the test: what Dask said if the fixture fails
+        log = (tmp_path / f"{name}.log").open("w")
+        procs.append(subprocess.Popen([DASK, *argv, "--no-dashboard"], stdout=log, stderr=subprocess.STDOUT,
+                                      start_new_session=True))
+
     try:
+        start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1])
+        for i in range(2):
+            start(f"worker{i}", "worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads", "1",
+                  "--local-directory", str(tmp_path / f"worker{i}"))
         with Client(address, timeout="60s") as client:  # closed before the sweep: only its client talks then
             client.wait_for_workers(2, timeout=120)
             pids = list(client.run(os.getpid).values())

@@ -3,7 +3,7 @@
 Importing python-control costs ~2 s of CPU (it pulls in scipy.signal, scipy.stats and matplotlib), and
 every process that designs the controller (the controller and recorder services, the runner's review,
 `hil sim`) did it for the same two Riccati solutions. The gain is a pure function of (A, B, Q, R) and
-of python-control's version, so it is kept under that key: the floats python-control returned, exactly
+of the solver's packages' versions (python-control, slycot, scipy, numpy), so it is kept under that key: the floats python-control returned, exactly
 (JSON writes a float's shortest repr, which reads back to the same double), so a design from the cache
 equals one solved here bit for bit.
 
@@ -33,19 +33,27 @@ def cache_dir() -> Path | None:
     configured = os.environ.get(CACHE_ENV)
     if configured:
         return Path(configured)
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path("~").expanduser() / ".cache")
-    return base / "heave-hil" if base.is_absolute() else None  # "~" unexpanded: never a folder in the cwd
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path(os.path.expanduser("~")) / ".cache"  # "~" itself where no home is known
+    return base / "heave-hil" if base.is_absolute() else None  # never a "~" folder in the working directory
 
 
-def _solver_version() -> str:
-    try:
-        return metadata.version("control")
-    except metadata.PackageNotFoundError:  # an unpackaged python-control: never shares a cache entry
-        return "unknown"
+FORMAT = 1  # of an entry, and of what swing.lqr_gain does with the solver's K: a change needs a new one
+SOLVER_PACKAGES = ("control", "slycot", "scipy", "numpy")  # python-control solves with slycot when it is there
+
+
+def _solver_versions() -> str:
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:  # slycot may be absent; then python-control solves with scipy
+            return "absent"
+
+    return " ".join(f"{name} {version(name)}" for name in SOLVER_PACKAGES)
 
 
 def _inputs(a: np.ndarray, b: np.ndarray, q_diag: tuple[float, ...], r: float) -> dict:
-    return {"kind": KIND, "solver": f"python-control {_solver_version()}",
+    return {"kind": KIND, "format": FORMAT, "solver": _solver_versions(),
             "a": np.asarray(a, dtype=float).tolist(), "b": np.asarray(b, dtype=float).tolist(),
             "q_diag": [float(v) for v in q_diag], "r": float(r)}
 

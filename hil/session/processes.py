@@ -76,9 +76,10 @@ class Child:
     def pump(self) -> None:
         for line in self.process.stderr:
             line = line.rstrip("\n")
-            if self.stacks is not None:
+            if self.stacks is not None:  # a stack dump: shown apart, never in the tail that explains a failure
                 self.stacks.append(line)
                 self.stacks_grew.set()
+                continue
             beat = heartbeat_of(line)
             if beat is not None:
                 self.progress_at = time.monotonic()
@@ -237,9 +238,22 @@ STACKS_QUIET_S = 0.2  # and no further line for this long: the dump is whole
 STACKS_LIMIT_S = 3.0  # at most
 
 
+def catches(pid: int, signum: int) -> bool:
+    """Whether process `pid` has a handler for `signum` (its SigCgt mask in /proc)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return False
+
+
 def dump_stacks(c: Child) -> list[str]:
     """Where a service that outlived its stop is stuck: its threads' stacks (faulthandler prints them
     from its signal handler, whatever its main thread is doing), as the pump thread reads them."""
+    if not catches(c.process.pid, STACKS_SIGNAL):  # its default action would kill it, saying nothing
+        return []
     c.stacks_grew.clear()
     c.stacks = []
     try:
