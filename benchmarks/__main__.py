@@ -8,7 +8,7 @@ import importlib.util
 import subprocess
 import sys
 
-from benchmarks import dora_lockstep, reader_speed, sim_speed, sweep_speed, zenoh_floor
+from benchmarks import dora_lockstep, reader_speed, session_start, sim_speed, sweep_speed, zenoh_floor
 
 
 def main(argv: list[str]) -> int:
@@ -27,6 +27,8 @@ def main(argv: list[str]) -> int:
     reader_speed.main(["--runs", "5"])
     print()
     sweep_speed.main(["--runs", "3"])
+    print()
+    session_start.main(["--runs", "5"])
     print()
     dora_lockstep.main(["--runs", "3", "--duration-s", "20"])  # makes dora's own venv first (once, from PyPI)
     return 0
