@@ -7,6 +7,7 @@ wait is on a line the runner prints or on a process exit.
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -230,61 +231,67 @@ def events_of(path: Path) -> list[tuple[str, str, str]]:
 
 
 BIG = 'kind = "sine"\namplitude_m = 0.4\nfrequency_hz = 0.2\nramp_s = 3.0\n'
-INJECT_AT_S = 1.5
-SESSION_S = 7.5  # the sea 5 s past the switch (its fade done by then)
+SEA_AFTER_S = 5.5  # the session goes on this long after the switch (the sea 5 s past it, its fade done by then)
+SESSION_S = 10.0  # room for a switch up to 4.5 s: wherever the plant was when it was stopped (measured: < 3 s)
 TICKS = int(round(SESSION_S / DT))
 PAUSE_TICK_TIMEOUT_S = 60.0  # the requests are made while the plant (which drives the ticks) is stopped
+EARLIEST = re.compile(r"the earliest switch now is t = ([0-9.]+) s")
 
 
-def _session_with_injections(tmp_path: Path, free_port, name: str, refusals: bool) -> tuple[Path, list[str]]:
-    """A lockstep run whose plant is SIGSTOPped from t >= 0.5 s while the requests are made: the ticks wait, so an
-    injection at 1.5 s always reaches the generator in time, however slow the host (a paused lockstep run plays
-    bit for bit as an undisturbed one: the fault matrix's lockstep rows)."""
+def _session_with_injections(tmp_path: Path, free_port, name: str) -> tuple[Path, list[str], float]:
+    """A lockstep run whose plant is SIGSTOPped once it has ticked, while the requests are made: the ticks wait
+    (a paused lockstep run plays bit for bit as an undisturbed one: the fault matrix's lockstep rows).
+
+    Where the plant stopped depends on the host (at ~600 ticks/s, 0.5 s of wall time between health messages is
+    1.5 s of session), so the switch is not at a fixed time: the refused stop at t = 0 names the earliest switch
+    the generator can still make, and the injection goes 0.5-1 s after it, on a 0.5 s grid. Returns the
+    recording, the replies, and the switch time."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     out = tmp_path / f"{name}.mcap"
     runner = HilProcess("run", "paper-c", "--mode", "lockstep", "--listen", endpoint, "--out", str(out), "--set",
                         f"duration_s={SESSION_S:g}", "--tick-timeout-s", str(PAUSE_TICK_TIMEOUT_S))
     plant = int(runner.wait_line(r"^started plant pid=(\d+)", 60).group(1))
     runner.wait_line(r"all services ready", 60)
-    while float(runner.wait_line(r"progress t=([0-9.]+)", 60).group(1)) < 0.5:
-        pass  # the platform has sent its motion past t = 0.2 s: a switch there is in the past
+    while float(runner.wait_line(r"progress t=([0-9.]+)", 60).group(1)) <= 0.0:
+        pass  # the plant has ticked: the platform has sent its motion for t = 0, so a switch there is past
     os.kill(plant, signal.SIGSTOP)
     replies = []
     try:
-        if refusals:
-            done = hil_in_process("inject", "--stop", "--at", "0.2", "--connect", endpoint)
-            assert done.returncode == 1, done.stdout + done.stderr
-            replies.append(done.stderr)
-        done = hil_in_process("inject", "sea-1to10-hs2.5-tp8", "--at", str(INJECT_AT_S), "--connect", endpoint)
+        done = hil_in_process("inject", "--stop", "--at", "0", "--connect", endpoint)
+        assert done.returncode == 1, done.stdout + done.stderr
+        replies.append(done.stderr)
+        earliest_s = float(EARLIEST.search(done.stderr).group(1))
+        inject_at_s = math.floor(earliest_s / 0.5) * 0.5 + 1.0
+        assert inject_at_s <= SESSION_S - SEA_AFTER_S, f"the plant was stopped only at t = {earliest_s} s"
+        done = hil_in_process("inject", "sea-1to10-hs2.5-tp8", "--at", f"{inject_at_s:g}", "--connect", endpoint)
         assert done.returncode == 0, f"the injection was not accepted: {done.stderr}"
         replies.append(done.stdout)
-        if refusals:
-            (tmp_path / "big.toml").write_text(BIG)
-            done = hil_in_process("inject", str(tmp_path / "big.toml"), "--at", "4", "--connect", endpoint)
-            assert done.returncode == 1, done.stdout + done.stderr
-            replies.append(done.stderr)
+        (tmp_path / "big.toml").write_text(BIG)
+        done = hil_in_process("inject", str(tmp_path / "big.toml"), "--at", f"{inject_at_s + 2.5:g}",
+                              "--connect", endpoint)
+        assert done.returncode == 1, done.stdout + done.stderr
+        replies.append(done.stderr)
     finally:
         os.kill(plant, signal.SIGCONT)
     code = runner.finish(60)
     stdout, stderr = "".join(runner.stdout), runner.stderr
     assert code == 0, stdout + stderr
     assert f"{TICKS}/{TICKS} ticks" in stdout
-    return out, replies
+    return out, replies, inject_at_s
 
 
 @pytest.mark.slow
 def test_inject_at_T_in_lockstep_records_the_same_motion_every_time_and_refusals_move_nothing(tmp_path, free_port):
-    a, replies = _session_with_injections(tmp_path, free_port, "a", refusals=True)
-    past, accepted, big = replies
-    assert "stop refused: t = 0.2000 s is already past" in past
-    assert f"accepted: jonswap:sea-1to10-hs2.5-tp8 from t = {INJECT_AT_S:.4f} s" in accepted
+    a, (past, accepted, big), inject_at_s = _session_with_injections(tmp_path, free_port, "a")
+    assert "stop refused: t = 0.0000 s is already past" in past
+    assert f"accepted: jonswap:sea-1to10-hs2.5-tp8 from t = {inject_at_s:.4f} s" in accepted
     assert re.search(r"inject refused: At t = [0-9.]+ s \(sample \d+\) the heave (position|velocity|acceleration) "
                      r"[-0-9.e]+ m.* exceeds its limit of ±[0-9.]+ m.* by [0-9.e-]+", big), big
     fa = platform_fields(a)
     assert list(fa["header.seq"]) == list(range(TICKS + 1))
     # The same switch as a scenario event, in hil sim: bit for bit, so the refusals changed nothing and the
     # switch is at the tick it was asked for (however the requests were timed against the run).
-    injected = f'events=[{{at_s={INJECT_AT_S}, kind="inject", profile="sea-1to10-hs2.5-tp8"}}]'
+    injected = f'events=[{{at_s={inject_at_s}, kind="inject", profile="sea-1to10-hs2.5-tp8"}}]'
     planned = simulate(load_scenario("paper-c", [f"duration_s={SESSION_S:g}", injected]), tmp_path / "planned.mcap").path
     fp = platform_fields(planned)
     assert len(fp["heave"]) == TICKS  # hil sim has no state after its last tick
@@ -293,7 +300,7 @@ def test_inject_at_T_in_lockstep_records_the_same_motion_every_time_and_refusals
             assert np.array_equal(fa[name][:TICKS], fp[name]), f"platform/state.{name} differs from hil sim's planned switch"
     # Against hil sim of the same scenario without the injection: equal up to T, the sea after it.
     fs = platform_fields(simulate(load_scenario("paper-c", [f"duration_s={SESSION_S:g}"]), tmp_path / "sim.mcap").path)
-    k = int(round(INJECT_AT_S / DT))
+    k = int(round(inject_at_s / DT))
     np.testing.assert_array_equal(fa["heave"][: k + 1], fs["heave"][: k + 1])
     assert np.max(np.abs(fa["heave"][k + 400:TICKS] - fs["heave"][k + 400:TICKS])) > 0.05
     assert set(fa["profile"][:k]) == {"SineHeave"} and fa["profile"][k] == "jonswap:sea-1to10-hs2.5-tp8"
@@ -304,7 +311,7 @@ def test_inject_at_T_in_lockstep_records_the_same_motion_every_time_and_refusals
     assert len(refused) == 2 and '"amplitude_m": 0.4' in refused[1] and big.strip().endswith(refused[1].split(" | ")[0])
     (ok,) = [d for kind, d in kinds if kind == "inject_accepted"]
     assert '"hs_m": 2.5' in ok and '"tp_s": 8.0' in ok and '"seed": 12' in ok
-    assert any(kind == "profile_started" and f"t = {INJECT_AT_S:.4f} s" in d for kind, d in kinds)
+    assert any(kind == "profile_started" and f"t = {inject_at_s:.4f} s" in d for kind, d in kinds)
 
 
 @pytest.mark.slow
