@@ -32,6 +32,7 @@ from hil.messages.throttle import EventThrottle
 from hil.session.heartbeat import preparing
 from hil.session.scheduling import AUTO_CPU, default_cpus, thread_priority
 from hil.session.lockstep import Timeouts
+from hil.session.processes import answer_stack_requests
 from hil.transport import keys
 from hil.transport.config import add_common_flags, endpoints_from_args
 from hil.transport.node import Node
@@ -46,7 +47,6 @@ HEALTH_PERIOD_S = 0.5
 STOP_LIMIT_S = 5.0  # a loop service still running this long after SIGTERM exits (the runner waits 10 s)
 REFUSAL_EVENT_EVERY_S = 1.0  # invalid_input events per stream at most this often (each refusal is counted)
 REAL_TIME_SWITCH_INTERVAL_S = 0.0002
-STACKS_SIGNAL = signal.SIGUSR1  # dumps every thread's stack to stderr (faulthandler), whatever the process does
 
 log = logging.getLogger("services")
 
@@ -453,7 +453,7 @@ def main_of(name: str, description: str, run, *, module: str | None = None, add_
     line with exit status 2 before anything opens."""
     # First: the runner's last look before a SIGKILL (hil.session.processes.dump_stacks), whatever the service
     # is doing then, building its setup included: every thread's stack, on stderr.
-    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
+    answer_stack_requests()
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr, format=f"{name}: %(levelname)s %(message)s")
     p = parser(f"services.{module or name}", description)
     if add_flags is not None:

@@ -17,15 +17,14 @@ from pathlib import Path
 
 from hil.session import processes
 from hil.session.processes import Child, dump_stacks
-from services import _shell
 
 STUCK_MAIN = textwrap.dedent("""
     import ctypes, os, signal, sys, threading
     from services._shell import hear_stop_signals
     if sys.argv[1] == "heard":
         hear_stop_signals(lambda: (print("stop heard", flush=True), os._exit(0)))
-    import faulthandler
-    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
+    from hil.session.processes import answer_stack_requests
+    answer_stack_requests()  # as every service does
     libc = ctypes.CDLL(None)
     mutex = ctypes.create_string_buffer(64)  # zeroed: a default (non-recursive) pthread mutex
     libc.pthread_mutex_lock(mutex)
@@ -79,10 +78,6 @@ def test_without_the_listener_the_same_process_does_not_stop_and_its_stacks_show
     p.wait()
     text = "\n".join(stacks)
     assert "most recent call first" in text and "<string>" in text, text
-
-
-def test_the_runner_asks_for_stacks_with_the_signal_services_dump_them_on():
-    assert processes.STACKS_SIGNAL == _shell.STACKS_SIGNAL
 
 
 def test_a_process_without_a_stack_handler_is_never_sent_the_signal_that_would_kill_it():

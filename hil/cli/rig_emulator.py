@@ -9,7 +9,6 @@ runs until SIGTERM/SIGINT (or --duration-s). Exit 0 on a clean stop, 2 on bad ar
 from __future__ import annotations
 
 import argparse
-import faulthandler
 import signal
 import sys
 import threading
@@ -37,9 +36,9 @@ def main(args: argparse.Namespace) -> int:
     from hil.scenario.build import build
     from hil.scenario.schema import load_scenario
     from hil.session.heartbeat import preparing
-    from hil.session.processes import STACKS_SIGNAL
+    from hil.session.processes import answer_stack_requests
 
-    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)  # the runner's look before a SIGKILL
+    answer_stack_requests()  # the runner's look before a SIGKILL
     try:
         key = parse_signing_key(args.signing_key)
     except ValueError as exc:

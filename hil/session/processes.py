@@ -8,6 +8,7 @@ and notes its heartbeats of progress (hil.session.heartbeat) apart from it.
 """
 from __future__ import annotations
 
+import faulthandler
 import os
 import queue
 import signal
@@ -232,10 +233,16 @@ def peer_args(loop_link: str, name: str, endpoints: dict[str, str], started: lis
     return []
 
 
-STACKS_SIGNAL = signal.SIGUSR1  # a service dumps every thread's stack on it (services._shell)
+STACKS_SIGNAL = signal.SIGUSR1  # a process that answers stack requests dumps every thread's stack on it
 STACKS_WAIT_S = 1.0  # for the dump's first line
 STACKS_QUIET_S = 0.2  # and no further line for this long: the dump is whole
 STACKS_LIMIT_S = 3.0  # at most
+
+
+def answer_stack_requests() -> None:
+    """From now on this process prints every thread's stack on stderr at STACKS_SIGNAL (dump_stacks asks for
+    them), from faulthandler's own signal handler: whatever its main thread is doing."""
+    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
 
 
 def catches(pid: int, signum: int) -> bool:
