@@ -144,7 +144,8 @@ class Recorder:
         self.pending: dict[str, tuple[float, list[Frame]]] = {}  # boot -> (first held at, monotonic s; frames)
         self.pending_count = 0
         self.uncorrected: dict[str, int] = {}  # boot -> messages written with no measured offset
-        self.lost: list[Gap] = []
+        self.lost: list[Gap] = []  # only through _note_lost, which keeps lost_samples with it
+        self.lost_samples = 0  # sum of their counts (said in every loss event and status: never summed again)
         self.zenoh_misses = 0  # samples Zenoh's recovery reported lost for good
         self._loss_seq = 0
         self._sync_seq = 0
@@ -299,7 +300,7 @@ class Recorder:
             gaps = self.ledger.gaps(older_than_s=LOSS_GRACE_S, now_s=now_s)
             for gap in gaps:
                 self.ledger.forget(gap)
-            self.lost.extend(gaps)
+            self._note_lost(gaps)
         if gaps:
             self.svc.count("seq_gaps", sum(g.count for g in gaps))
         return gaps
@@ -333,12 +334,15 @@ class Recorder:
         self._loss_seq += 1
         return msg.SerializeToString()
 
+    def _note_lost(self, gaps: list[Gap]) -> None:
+        self.lost.extend(gaps)
+        self.lost_samples += sum(g.count for g in gaps)
+
     def loss_text(self, gap: Gap) -> str:
         """The event of a gap already in self.lost, with the session's totals so far: the events are throttled
         (hil.messages.throttle), the recorder/loss records never are."""
-        total = sum(g.count for g in self.lost)
         return (f"{gap.topic} (boot {gap.boot}): {gap.count} samples lost, seq {gap.first_seq}..{gap.last_seq}, "
-                f"between t = {gap.after_t_s:.3f} s and t = {gap.before_t_s:.3f} s ({total} samples in "
+                f"between t = {gap.after_t_s:.3f} s and t = {gap.before_t_s:.3f} s ({self.lost_samples} samples in "
                 f"{len(self.lost)} gaps so far, each in recorder/loss)")
 
     def session_time_s(self) -> float:
@@ -360,7 +364,7 @@ class Recorder:
                 header=self.svc.header_msg(self.session_time_s(), self._status_seq, "recorder/status"), path=str(self.out),
                 messages_received=self.received, messages_written=stats.messages_written,
                 payload_bytes_written=stats.payload_bytes_written, file_bytes=file_bytes,
-                dropped=self.svc.health.drops, lost=sum(g.count for g in self.lost),
+                dropped=self.svc.health.drops, lost=self.lost_samples,
                 held=self.pending_count, receive_rate_hz=rate_hz)
             self._status_seq += 1
         return msg.SerializeToString()
@@ -380,13 +384,13 @@ class Recorder:
             self._write_crane_tf(self.crane_pairing.drain())
             final_gaps = self.ledger.gaps()
             now_ns = time.time_ns()
-            self.lost.extend(final_gaps)
+            self._note_lost(final_gaps)
             for gap in final_gaps:  # the session is over: straight into the file, not over Zenoh
                 self.mcap.write(self.loss_topic, self.loss_record(gap), now_ns, now_ns, self._loss_seq - 1)
                 self.mcap.write(self.events_topic, self.svc.event_payload(EventKind.RECORDING_LOSS, self.loss_text(gap),
                                                                           self.session_time_s()), now_ns, now_ns, 0)
             clocks = self.clocks.summary()
-            loss = {"lost_samples": sum(g.count for g in self.lost), "duplicates_skipped": self.ledger.duplicates,
+            loss = {"lost_samples": self.lost_samples, "duplicates_skipped": self.ledger.duplicates,
                     "zenoh_reported_misses": self.zenoh_misses, "cache_asks": self.cache_asks,
                     "gaps": [{"topic": g.topic, "boot": g.boot, "first_seq": g.first_seq, "last_seq": g.last_seq,
                               "count": g.count, "after_t": g.after_t_s, "before_t": g.before_t_s} for g in self.lost]}
